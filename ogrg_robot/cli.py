@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
@@ -74,14 +74,19 @@ def collect(
     backgrounds: str = typer.Option("train", help="train or heldout background textures."),
     workers: int = typer.Option(1, help="Worker processes."),
     shard: str = typer.Option("0/1", help="i/n: collect only scenes with index % n == i."),
+    instructions_per_kind: int = typer.Option(1, help="Instructions generated per kind (abs, rel, attr_cls, attr_base) per scene."),
+    protocol_share: float = typer.Option(0.0, help="Share of scenes laid out as the grasp protocol: three identical instances among distractors."),
 ) -> None:
     """Collect simulated visual-language-grasp triplets for RGA training and evaluation."""
     from ogrg_robot.sim.collect import CollectConfig, collect as run_collect, parse_shard
 
     if backgrounds not in ("train", "heldout"):
         raise OgrgError(f"--backgrounds takes train or heldout, got '{backgrounds}'")
+    if not 0.0 <= protocol_share <= 1.0:
+        raise OgrgError(f"--protocol-share is a fraction from 0 to 1, got {protocol_share}")
     cfg = CollectConfig(out_dir=out, scenes=scenes, seed=seed, grasps_per_scene=grasps_per_scene,
-                        backgrounds=backgrounds, workers=workers, shard=parse_shard(shard))
+                        backgrounds=backgrounds, workers=workers, shard=parse_shard(shard),
+                        instructions_per_kind=instructions_per_kind, protocol_share=protocol_share)
     written = run_collect(cfg)
     typer.echo(f"wrote {written} scenes to {out}")
 
@@ -89,7 +94,7 @@ def collect(
 @app.command()
 def train(
     task: str = typer.Option(..., help="rga (OGRG grounding), mgn (grasp affordances) or rgs (OCID-VLG)."),
-    data: Path = typer.Option(..., "--data", help="rga/mgn: collected scenes (ogrg collect); rgs: OCID-VLG root."),
+    data: List[Path] = typer.Option(..., "--data", help="rga/mgn: collected scenes (ogrg collect; repeat for several folders); rgs: OCID-VLG root."),
     preset: str = typer.Option("tiny", help="Model preset, e.g. tiny, tiny-nodepth, paper, paper-db."),
     out: Path = typer.Option(..., "--out", help="Run folder: resumable checkpoints and the training log."),
     steps: Optional[int] = typer.Option(None, help="Optimizer steps (overrides --epochs)."),
@@ -106,7 +111,9 @@ def train(
     if task == "rgs":
         from ogrg_robot.train.rgs_cli import rgs_train_command
 
-        raise typer.Exit(rgs_train_command(data, preset, "multiple", out, epochs, steps,
+        if len(data) != 1:
+            raise OgrgError("--task rgs trains on one OCID-VLG root: give --data once")
+        raise typer.Exit(rgs_train_command(data[0], preset, "multiple", out, epochs, steps,
                                            batch_size, lr, None, None, image_size, 2, 0, resume, 500, 20,
                                            None, None, None, None, None))
     if task not in ("rga", "mgn"):

@@ -61,6 +61,24 @@ def test_collection_is_deterministic_and_resumable(collected, tmp_path):
     assert str(a["instructions"]) == str(b["instructions"])
 
 
+def test_protocol_scenes_need_the_spatial_words(tmp_path):
+    """Protocol-share scenes hold three identical instances, and spatial instructions name one of them."""
+    cfg = CollectConfig(out_dir=tmp_path, scenes=2, seed=5, grasps_per_scene=0, protocol_share=1.0,
+                        repeated_target_share=1.0, instructions_per_kind=2)
+    collect(cfg, progress=False)
+    for path in sorted(tmp_path.glob("scene_*.npz")):
+        data = np.load(path)
+        objects = _objects(data)
+        names = [o.name for o in objects]
+        triple = [n for n in set(names) if names.count(n) == 3]
+        assert len(objects) in (4, 7) and len(triple) == 1
+        spatial = [ins for ins in json.loads(str(data["instructions"])) if ins["kind"] in ("abs", "rel")]
+        assert spatial
+        for ins in spatial:
+            assert names[ins["target"] - 1] == triple[0], ins["text"]
+            assert language.resolve(ins["text"], objects) == ins["target"], ins["text"]
+
+
 class _GroundTruthGrounder:
     """Returns the true mask (read from the file, as a perfect model would), or a shifted/empty one."""
 

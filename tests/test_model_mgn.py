@@ -98,3 +98,17 @@ def test_mgn_loss_sees_only_the_labelled_pixel_and_rotation():
 @pytest.mark.parametrize("degrees,k", [(0, 0), (29, 1), (31, 1), (150, 5), (170, 0), (-30, 5), (-90, 3), (390, 1)])
 def test_angles_map_to_the_nearest_rotation_modulo_180_degrees(degrees, k):
     assert angle_to_rotation(math.radians(degrees)) == k
+
+
+def test_training_with_one_rotation_per_sample_gives_the_full_outputs_entries():
+    torch.manual_seed(0)
+    mgn = build_mgn("tiny", load_pretrained=False).eval()
+    image, depth = torch.randn(3, 3, 64, 80), torch.randn(3, 1, 64, 80)
+    mask = (torch.rand(3, 1, 64, 80) > 0.5).float()
+    rotation = torch.tensor([0, 4, 2])
+    with torch.no_grad():
+        every = mgn(image, depth, mask)
+        own = mgn(image, depth, mask, rotation=rotation)
+    assert own.shape == (3, 1, 64, 80)
+    for b, k in enumerate(rotation.tolist()):
+        torch.testing.assert_close(own[b, 0], every[b, k], rtol=1e-4, atol=1e-5)

@@ -104,7 +104,13 @@ class MGN(nn.Module):
         """Logits (B, 1, H/4, W/4) of the canonical grasp (closing along image x) at every pixel."""
         return self.grasp_net(self.trunk(x))
 
-    def forward(self, image: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def forward(self, image: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor,
+                rotation: torch.Tensor | None = None) -> torch.Tensor:
+        """Logits (B, N, H, W); with ``rotation`` (B,) only each sample's own rotation, (B, 1, H, W).
+
+        Training labels one rotation per sample, so it needs only that one: N times less work.
+        (An argument rather than a second method, so that DDP's wrapper still runs it.)
+        """
         x = torch.cat([image, depth, mask.to(image.dtype)], dim=1)
         B, _, H, W = x.shape
         n = self.config.num_rotations
@@ -112,14 +118,18 @@ class MGN(nn.Module):
         top, left = (side - H) // 2, (side - W) // 2
         x = F.pad(x, (left, side - W - left, top, side - H - top))
         turn_in, turn_back = self._grids(side, x.device)
-        xr = rotate_images(x.repeat_interleave(n, dim=0), None, turn_in.repeat(B, 1, 1, 1))  # sample-major
-        y = self.canonical(xr)
+        if rotation is None:  # every rotation of every sample, sample-major
+            rotations = torch.arange(n, device=x.device).repeat(B)
+            x = x.repeat_interleave(n, dim=0)
+        else:
+            rotations = rotation.long().to(x.device)
+        y = self.canonical(rotate_images(x, None, turn_in[rotations]))
         if y.shape[-1] != turn_back.shape[1]:
             turn_back = rotation_grid(self.angles, y.shape[-1]).to(x.device)
-        y = rotate_images(y, None, turn_back.repeat(B, 1, 1, 1))
+        y = rotate_images(y, None, turn_back[rotations])
         y = F.interpolate(y, size=(side, side), mode="bilinear", align_corners=False)
         y = y[:, :, top : top + H, left : left + W]
-        return y.reshape(B, n, H, W)
+        return y.reshape(B, -1, H, W)
 
     def affordance(self, image: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         return torch.sigmoid(self.forward(image, depth, mask))

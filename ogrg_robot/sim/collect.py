@@ -35,6 +35,13 @@ class CollectConfig:
     workers: int = 1
     shard: tuple[int, int] = (0, 1)
     grasp_width: float = 0.08  # the fixed opening l* of RGA
+    # Share of scenes laid out as the paper's grasp protocol (three identical instances among
+    # distractors, dropped): a spatial instruction is then the only way to tell the target apart.
+    protocol_share: float = 0.0
+    # Share of spatial (abs/rel) instructions that name one of a repeated object's instances
+    # where the scene has one: with a free choice most would name a unique object, and the
+    # model could then get away with reading only the noun.
+    repeated_target_share: float = 0.8
 
 
 def parse_shard(text: str) -> tuple[int, int]:
@@ -119,17 +126,20 @@ class SceneCollector:
         from ogrg_robot.sim import language, scenes
 
         rng = np.random.default_rng([self.cfg.seed, index])
-        spec = scenes.random_scene(
-            rng,
-            n_objects=int(rng.integers(self.cfg.min_objects, self.cfg.max_objects + 1)),
-            duplicates=bool(rng.random() < 0.5),
-            background=self._background(rng),
-        )
+        spec = self._scene(rng)
         frame, objects = self._load(spec)
+        counts: dict[str, int] = {}
+        for o in objects:
+            counts[o.name] = counts.get(o.name, 0) + 1
+        repeated = [o.instance_id for o in objects if counts[o.name] > 1]
         instructions = []
         for kind in KINDS:
             for _ in range(self.cfg.instructions_per_kind):
-                ins = language.generate(objects, rng, kind=kind)
+                ins = None
+                if kind in ("abs", "rel") and repeated and rng.random() < self.cfg.repeated_target_share:
+                    ins = language.generate(objects, rng, kind=kind, targets=repeated)
+                if ins is None:
+                    ins = language.generate(objects, rng, kind=kind)
                 if ins is not None:
                     instructions.append({"text": ins.text, "kind": ins.kind, "target": ins.target,
                                          "reference": ins.reference})
@@ -158,6 +168,23 @@ class SceneCollector:
             "grasps": np.array(grasps, dtype=np.float32).reshape(-1, 5),  # u, v, rotation, label, target
             "background": np.int32(spec.background),
         }
+
+    def _scene(self, rng: np.random.Generator):
+        from ogrg_robot.sim import catalog, scenes
+
+        background = self._background(rng)
+        if rng.random() < self.cfg.protocol_share:
+            name = catalog.CATALOG[int(rng.integers(len(catalog.CATALOG)))].name
+            try:
+                return scenes.grasp_eval_scene(rng, name, int(rng.choice([4, 7])), background)
+            except OgrgError:
+                pass  # three of this object and the distractors do not fit: a random scene instead
+        return scenes.random_scene(
+            rng,
+            n_objects=int(rng.integers(self.cfg.min_objects, self.cfg.max_objects + 1)),
+            duplicates=bool(rng.random() < 0.5),
+            background=background,
+        )
 
     def _background(self, rng: np.random.Generator) -> int:
         from ogrg_robot.sim.scene import HELDOUT_BACKGROUNDS, TRAIN_BACKGROUNDS

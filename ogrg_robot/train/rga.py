@@ -21,10 +21,14 @@ from ogrg_robot.model.config import OGRGConfig
 from ogrg_robot.model.preprocess import letterbox_array, prepare_frame, tokenize
 
 
-def scene_files(scene_dir: Path) -> list[Path]:
-    files = sorted(Path(scene_dir).glob("scene_*.npz"))
-    if not files:
-        raise OgrgError(f"no collected scenes in {scene_dir}: run `ogrg collect --out {scene_dir}` first")
+def scene_files(scene_dirs: Path | list[Path]) -> list[Path]:
+    """The scene files of one collected folder, or of several in the order given."""
+    files = []
+    for scene_dir in scene_dirs if isinstance(scene_dirs, (list, tuple)) else [scene_dirs]:
+        found = sorted(Path(scene_dir).glob("scene_*.npz"))
+        if not found:
+            raise OgrgError(f"no collected scenes in {scene_dir}: run `ogrg collect --out {scene_dir}` first")
+        files += found
     return files
 
 
@@ -117,8 +121,9 @@ def grounding_loss(use_depth: bool):
 def mgn_loss_fn(model, batch):
     from ogrg_robot.model.losses import mgn_loss
 
-    logits = model(batch["image"], batch["depth"], batch["mask"])
-    return mgn_loss(logits, batch["u"], batch["v"], batch["rotation"], batch["label"])
+    # Only the labelled rotation is computed: its logits are channel 0 of a one-rotation output.
+    logits = model(batch["image"], batch["depth"], batch["mask"], rotation=batch["rotation"])
+    return mgn_loss(logits, batch["u"], batch["v"], torch.zeros_like(batch["rotation"]), batch["label"])
 
 
 def _config(preset: str, image_size: int | None) -> OGRGConfig:

@@ -157,12 +157,22 @@ def _model_from_checkpoint(init: str | Path):
     from ogrg_robot.model.config import resolve_config
     from ogrg_robot.model.ogrg import OGRG
 
-    config, _, tensors = read_checkpoint(init)
+    config, meta, tensors = read_checkpoint(init)
     if config.task == "rgs":
         model, config = load_ogrg(init)
+        if meta.get("text_weights") == "source":
+            model.text.requires_grad_(False)  # it was frozen: keep it so, and out of the checkpoint
         return model.train()
     config = resolve_config(config, task="rgs")
     model = OGRG(config, load_pretrained=False)
+    if meta.get("text_weights") == "source":
+        # The RGA model kept its text encoder frozen at the pretrained weights, which its file
+        # omits: load them from their source and keep them frozen here too.
+        from ogrg_robot.model.backbones import TextEncoder
+        from ogrg_robot.model.checkpoint import TEXT_PREFIX
+
+        model.text = TextEncoder(config.text, load_weights=True).requires_grad_(False)
+        tensors = {**tensors, **{TEXT_PREFIX + k: v for k, v in model.text.state_dict().items()}}
     own = model.state_dict()
     fitting = {k[len("ogrg."):]: v for k, v in tensors.items()
                if k.startswith("ogrg.") and k[len("ogrg."):] in own and own[k[len("ogrg."):]].shape == v.shape}
