@@ -137,6 +137,27 @@ def test_rgs_fine_tunes_from_an_rga_checkpoint(tmp_path):
             assert torch.equal(model.state_dict()[name], value), name
 
 
+def test_rgs_from_a_frozen_text_rga_checkpoint_keeps_the_pretrained_text_encoder_frozen(tmp_path):
+    """The shipped RGA file omits its frozen MiniLM: fine-tuning must reload it, not start from random text."""
+    from ogrg_robot.model.backbones import TextEncoder
+    from ogrg_robot.model.checkpoint import read_checkpoint, save_checkpoint
+    from ogrg_robot.model.config import resolve_config
+    from ogrg_robot.model.ogrg import OGRG
+    from ogrg_robot.train.rgs import build_rgs_model
+
+    rga_config = resolve_config(dataclasses.replace(toy_config(), text=preset_config("tiny").text), task="rga")
+    rga = OGRG(rga_config, load_pretrained=False)
+    rga.text = TextEncoder(rga_config.text, load_weights=True).requires_grad_(False)
+    path = save_checkpoint(tmp_path / "rga.safetensors", rga_config, ogrg=rga)
+    assert not any(k.startswith("ogrg.text.") for k in read_checkpoint(path)[2])
+    model, _ = build_rgs_model("tiny", init=path)
+    for name, value in rga.text.state_dict().items():
+        assert torch.equal(model.text.state_dict()[name], value), name
+    assert not any(p.requires_grad for p in model.text.parameters())
+    rgs_path = save_checkpoint(tmp_path / "rgs.safetensors", model.config, ogrg=model)
+    assert read_checkpoint(rgs_path)[1]["text_weights"] == "source"  # still small
+
+
 DDP_SCRIPT = textwrap.dedent("""
     import sys, torch
     sys.path.insert(0, {tests!r})
