@@ -1,46 +1,72 @@
 #!/usr/bin/env bash
 # Reproduces the README's results tables and the shipped `tiny` checkpoints on a CPU machine.
 # Every step resumes where it stopped (collect skips written scenes; train --resume continues).
-# Takes about 1.5 hours on 2 idle cores; outputs go under runs/ (git-ignored).
+# Takes about 3 hours on 2 idle cores; outputs go under runs/ (git-ignored).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OGRG=${OGRG:-.venv/bin/ogrg}
 export HF_HUB_OFFLINE=1
 
-# 1. Data: 1200 training scenes (4 instructions, 3 executed grasp attempts each) and 150 test scenes.
+# 1. Data (every scene is a pure function of its seed and index).
+#    train:         1200 random scenes, 4 instructions and 3 executed grasp attempts each (grounding stage 1, MGN)
+#    train-spatial: 5000 scenes, half laid out as the grasp protocol (three identical instances), 8 instructions
+#                   each, spatial ones mostly naming a repeated object (grounding stage 2)
+#    train-grasps:  700 scenes, half protocol-style, 4 executed grasp attempts each (MGN)
+#    test-spatial:  300 held-out scenes drawn like train-spatial (grounding table); test: 150 random ones
 $OGRG collect --out runs/data/train --scenes 1200 --seed 0 --grasps-per-scene 3 --workers 2
+$OGRG collect --out runs/data/train-spatial --scenes 5000 --seed 2 --grasps-per-scene 0 --protocol-share 0.5 \
+  --instructions-per-kind 2 --workers 2
+$OGRG collect --out runs/data/train-grasps --scenes 700 --seed 3 --grasps-per-scene 4 --protocol-share 0.5 --workers 2
+$OGRG collect --out runs/data/test-spatial --scenes 300 --seed 4 --grasps-per-scene 0 --protocol-share 0.5
 $OGRG collect --out runs/data/test --scenes 150 --seed 1 --grasps-per-scene 0
 
-# 2. Training: the shipped model, the no-depth ablation with the same budget, and the MGN.
-#    (Run these in parallel with --threads 1 each, as we did, or one after another.)
+# 2. Grounding: the shipped model and the no-depth ablation with the same budget, side by side at one
+#    thread each: 3000 steps on `train`, then resumed to 9000 on `train-spatial`. (The shipped runs went
+#    800 -> 3000 -> 3030 -> 9000 steps; each resume re-draws the polynomial decay for the new total.)
 for preset in tiny tiny-nodepth; do
-  $OGRG train --task rga --data runs/data/train --preset $preset --out runs/train/$preset-rga \
-    --steps 3000 --batch-size 8 --lr 1e-3 --image-size 160 --threads 1 --freeze-text \
-    --export runs/export/$preset-rga.safetensors
+  (
+    $OGRG train --task rga --data runs/data/train --preset $preset --out runs/train/$preset-rga \
+      --steps 3000 --batch-size 8 --lr 1e-3 --image-size 160 --threads 1 --freeze-text
+    $OGRG train --task rga --data runs/data/train-spatial --preset $preset --out runs/train/$preset-rga \
+      --steps 9000 --batch-size 8 --lr 1e-3 --image-size 160 --threads 1 --freeze-text --resume \
+      --export runs/export/$preset-rga.safetensors
+  ) &
 done
-$OGRG train --task mgn --data runs/data/train --preset tiny --out runs/train/tiny-mgn \
-  --steps 500 --batch-size 16 --lr 1e-3 --threads 1 --export runs/export/tiny-mgn.safetensors
+wait
 
-# 3. Ship: copy the checkpoints into the package (what `ogrg trial` loads by default).
+# 3. The MGN on every executed grasp attempt (single-pixel, single-rotation labels).
+$OGRG train --task mgn --data runs/data/train --data runs/data/train-grasps --preset tiny --out runs/train/tiny-mgn-2 \
+  --steps 3000 --batch-size 32 --lr 1e-3 --threads 2 --export runs/export/tiny-mgn.safetensors
+
+# 4. RGS on the simulated OCID-VLG-layout fixture, fine-tuned from the grounding model.
+$OGRG rgs fixture --out runs/rgs-fixture --scenes 150 --attempts-per-target 4
+$OGRG rgs train --data runs/rgs-fixture --preset tiny --init runs/export/tiny-rga.safetensors --image-size 160 \
+  --steps 1500 --batch-size 8 --workers 0 --out runs/train/tiny-rgs
+$OGRG rgs eval --checkpoint runs/train/tiny-rgs/ogrg-rgs.safetensors --data runs/rgs-fixture --workers 0 \
+  --name "tiny, fine-tuned from RGA (simulated fixture)" --json runs/eval-rgs-tiny.json
+
+# 5. Ship: copy the checkpoints into the package (what `ogrg trial` loads by default).
 cp runs/export/tiny-rga.safetensors ogrg_robot/weights/ogrg-tiny-rga.safetensors
 cp runs/export/tiny-rga.json ogrg_robot/weights/ogrg-tiny-rga.json
 cp runs/export/tiny-mgn.safetensors ogrg_robot/weights/mgn-tiny.safetensors
 cp runs/export/tiny-mgn.json ogrg_robot/weights/mgn-tiny.json
+cp runs/train/tiny-rgs/ogrg-rgs.safetensors ogrg_robot/weights/ogrg-tiny-rgs.safetensors
+cp runs/train/tiny-rgs/ogrg-rgs.json ogrg_robot/weights/ogrg-tiny-rgs.json
 
-# 4. Evaluation: grounding oIoU per instruction kind, and grasp success on the paper's protocol.
+# 6. Evaluation: grounding oIoU per instruction kind, and grasp success on the paper's protocol.
 for preset in tiny tiny-nodepth; do
-  $OGRG eval --protocol grounding --scenes runs/data/test --checkpoint runs/export/$preset-rga.safetensors \
+  $OGRG eval --protocol grounding --scenes runs/data/test-spatial --checkpoint runs/export/$preset-rga.safetensors \
     --json runs/eval-grounding-$preset.json
 done
-CASES=${CASES:-300}
-$OGRG eval --protocol paper --cases "$CASES" --grounder model --grasp mgn --json runs/eval-paper-tiny.json
+$OGRG eval --protocol paper --cases 1600 --grounder model --grasp mgn --json runs/eval-paper-tiny.json
+CASES=${CASES:-600}
 $OGRG eval --protocol paper --cases "$CASES" --grounder model --grasp mgn \
   --checkpoint runs/export/tiny-nodepth-rga.safetensors --json runs/eval-paper-tiny-nodepth.json
 $OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp mgn --json runs/eval-paper-oracle-mgn.json
 $OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp geometric --json runs/eval-paper-oracle-geometric.json
 $OGRG eval --protocol mixed --cases 100 --grounder oracle --grasp geometric --json runs/eval-oracle-mixed.json
 
-# 5. Timings.
+# 7. Timings.
 .venv/bin/python benchmarks/bench_trial.py --trials 20 --grounder model --grasp mgn
 .venv/bin/python benchmarks/bench_motion.py
 .venv/bin/python benchmarks/bench_model.py

@@ -68,7 +68,14 @@ def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, ta
                         "or pass --grounder oracle on the simulated rig")
     from ogrg_robot.model.inference import load_grounder
 
-    return load_grounder(path)
+    grounder = load_grounder(path)
+    if task == "rga" or checkpoint is None:
+        # RGA models (and the shipped RGS one) learn from `ogrg collect` scenes: the simulated
+        # catalog's words are all they know, so anything else is refused by name, as the oracle does.
+        from ogrg_robot.sim import language
+
+        grounder.check_instruction = language.parse
+    return grounder
 
 
 def make_predictor(name: str, checkpoint: Path | None = None):

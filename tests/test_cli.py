@@ -39,6 +39,7 @@ def test_bad_input_gives_one_line_errors(tmp_path):
     for args, words in [
         (("trial", "--instruction", ""), "instruction is empty"),
         (("trial", "--instruction", "pass the giraffe", "--grounder", "oracle"), "giraffe"),
+        (("trial", "--instruction", "pass the giraffe", "--grounder", "model"), "giraffe"),  # not a guess
         (("trial", "--instruction", "pass the mustard bottle", "--grounder", "oracle"), "3 objects match"),
         (("trial", "--instruction", "pass the red cup", "--rig", str(tmp_path / "none.toml")), "does not exist"),
         (("trial", "--instruction", "x", "--checkpoint", str(tmp_path / "bad.safetensors"), "--grounder", "model"),

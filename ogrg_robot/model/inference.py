@@ -34,14 +34,20 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
 class OGRGGrounder:
     name = "ogrg"
 
-    def __init__(self, model, tokenizer, config: OGRGConfig, device: str | torch.device = "cpu"):
+    def __init__(self, model, tokenizer, config: OGRGConfig, device: str | torch.device = "cpu",
+                 check_instruction=None):
         self.model = model.to(device).eval()
         self.tokenizer = tokenizer
         self.config = config
         self.device = torch.device(device)
+        # Raises OgrgError for an instruction the model cannot have learned (words outside its
+        # training vocabulary): a network always returns some mask, so it must be refused before.
+        self.check_instruction = check_instruction
 
     @torch.inference_mode()
     def ground(self, frame: RGBDFrame, instruction: str) -> Grounding:
+        if self.check_instruction is not None:
+            self.check_instruction(instruction)
         cfg = self.config
         x = prepare_frame(frame.rgb, frame.depth if cfg.use_depth else None, cfg.image_size)
         ids, attn = tokenize(self.tokenizer, [instruction], cfg.max_tokens, pad_to_max=False)
