@@ -181,7 +181,7 @@ def evaluate(
         from ogrg_robot.motion.kinematics import ArmKinematics
 
         g_name, p_name = svc.resolve_choice(grounder, grasp, task)
-        return Services(grounder=svc.make_grounder(g_name, rig, checkpoint, task),
+        return Services(grounder=svc.make_grounder(g_name, rig, checkpoint, "rgs" if p_name == "rgs" else task),
                         predictor=svc.make_predictor(p_name, mgn_checkpoint), kinematics=ArmKinematics())
 
     report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed)

@@ -45,8 +45,11 @@ def resolve_choice(grounder: str, grasp: str, task: str, simulated: bool = True)
         raise OgrgError(f"unknown grounder '{grounder}'; choose one of {', '.join(GROUNDERS)}")
     if grasp not in GRASPS:
         raise OgrgError(f"unknown grasp predictor '{grasp}'; choose one of {', '.join(GRASPS)}")
-    if task == "rgs":
-        return ("model" if grounder == "auto" else grounder), "rgs"
+    if task == "rgs" or grasp == "rgs":
+        if grounder == "oracle":
+            raise OgrgError("the rgs grasp comes from an RGS model's quality/angle/width maps, which the oracle "
+                            "does not have: use --grounder model (or auto)")
+        return "model", "rgs"
     if grounder == "auto":
         prefer_model = not simulated or (SIM_PREFERS_MODEL and shipped_model_available())
         grounder = "model" if prefer_model else "oracle"

@@ -42,6 +42,7 @@ def build_services(rig: Rig, *, task: str, grounder: str, grasp: str, checkpoint
     from ogrg_robot.motion.kinematics import ArmKinematics
 
     grounder_name, grasp_name = svc.resolve_choice(grounder, grasp, task, simulated=not rig.is_real)
+    task = "rgs" if grasp_name == "rgs" else task  # the grasp comes from an RGS model's maps
     ground = svc.make_grounder(grounder_name, rig, checkpoint, task)
     predictor = svc.make_predictor(grasp_name, mgn_checkpoint)
     kinematics = ArmKinematics()
@@ -58,7 +59,8 @@ def build_services(rig: Rig, *, task: str, grounder: str, grasp: str, checkpoint
             return TrialRecorder(recordings / f"{trial_id}.rrd", trial_id, metadata,
                                  urdf_path=panda_urdf_path(), fk=kinematics.fk, spawn_viewer=view)
 
-    ckpt_hash = svc.file_hash(checkpoint or (svc.SHIPPED_GROUNDER if grounder_name == "model" else None))
+    shipped = svc.SHIPPED_RGS if task == "rgs" else svc.SHIPPED_GROUNDER
+    ckpt_hash = svc.file_hash(checkpoint or (shipped if grounder_name == "model" else None))
     return Services(grounder=ground, predictor=predictor, kinematics=kinematics, ledger=ledger,
                     recorder_factory=recorder_factory, confirm=None if assume_yes else _confirm,
                     operator=operator, checkpoint_hash=ckpt_hash)

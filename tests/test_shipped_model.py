@@ -31,3 +31,12 @@ def test_shipped_model_grounds_and_grasps_the_sponge_in_the_demo_scene(instructi
         assert outcome.grasp_success, outcome.summary
     finally:
         rig.close()
+
+
+def test_the_rgs_grasp_comes_from_an_rgs_model_never_from_the_oracle():
+    from ogrg_robot.errors import OgrgError
+
+    assert services.resolve_choice("auto", "rgs", "rga") == ("model", "rgs")
+    assert services.resolve_choice("auto", "auto", "rgs") == ("model", "rgs")
+    with pytest.raises(OgrgError, match="use --grounder model"):
+        services.resolve_choice("oracle", "auto", "rgs")
