@@ -13,11 +13,25 @@ from ogrg_robot.sim import scenes
 
 
 def test_shipped_checkpoints_are_small_and_describe_their_model():
-    for path in (services.SHIPPED_GROUNDER, services.SHIPPED_MGN):
+    for path in (services.SHIPPED_GROUNDER, services.SHIPPED_MGN, services.SHIPPED_RGS):
         assert path.stat().st_size < 30e6
         config, meta, _ = read_checkpoint(path)
         assert config.name == "tiny"
-    assert read_checkpoint(services.SHIPPED_GROUNDER)[1]["text_weights"] == "source"
+    for path in (services.SHIPPED_GROUNDER, services.SHIPPED_RGS):
+        assert read_checkpoint(path)[1]["text_weights"] == "source"
+    assert read_checkpoint(services.SHIPPED_RGS)[0].task == "rgs"
+
+
+def test_rgs_trial_takes_its_grasp_from_the_shipped_rgs_maps_on_the_simulated_rig():
+    rig = open_rig(sim_config(), scene=scenes.demo_scene())
+    try:
+        grounder_name, grasp_name = services.resolve_choice("auto", "auto", "rgs")
+        svc = Services(grounder=services.make_grounder(grounder_name, rig, task="rgs"),
+                       predictor=services.make_predictor(grasp_name), kinematics=ArmKinematics())
+        outcome = run_trial(rig, svc, "pass the sponge", until_verify=True)
+        assert outcome.grounding_correct and outcome.grasp_success, outcome.summary
+    finally:
+        rig.close()
 
 
 @pytest.mark.parametrize("instruction", ["pass the sponge", "pick up the green sponge"])
