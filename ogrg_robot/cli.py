@@ -106,6 +106,7 @@ def train(
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/checkpoint."),
     export: Optional[Path] = typer.Option(None, help="Also write the final model as a checkpoint file."),
     freeze_text: bool = typer.Option(False, "--freeze-text", help="rga: keep the pretrained BERT fixed."),
+    init: Optional[Path] = typer.Option(None, "--init", help="rga: start from the tensors of this checkpoint that fit."),
 ) -> None:
     """Train OGRG-RGA, the MGN, or OGRG-RGS; runs under torchrun for several processes (DDP)."""
     if task == "rgs":
@@ -131,7 +132,8 @@ def train(
                       lr=lr or (5e-5 if paper else (2e-4 if task == "rga" else 1e-3)),
                       resume=resume, checkpoint_every=200, max_grad_norm=1.0)
     if task == "rga":
-        result = train_grounding(data, preset, cfg, export=export, image_size=image_size, freeze_text=freeze_text)
+        result = train_grounding(data, preset, cfg, export=export, image_size=image_size, freeze_text=freeze_text,
+                                 init=init)
     else:
         result = train_mgn(data, preset, cfg, export=export)
     typer.echo(f"trained {result.step} steps in {result.seconds:.0f} s; final loss {result.final_loss}")

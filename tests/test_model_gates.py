@@ -68,3 +68,26 @@ def test_depth_reaches_the_aligner_of_stage_one_only_through_the_fusion():
         b = model.features(image, depth * 3 + 1, ids, attn)
     torch.testing.assert_close(a.visual_in[0], b.visual_in[0])  # the Swin stage does not see depth
     assert (a.visual_back[0] - b.visual_back[0]).abs().max() > 1e-4  # the aligner does
+
+
+def test_position_features_start_as_the_plain_model_and_say_where_each_patch_is(tmp_path):
+    """`tiny` adds zero-initialised position features: fine-tuning a model without them starts where it was."""
+    import dataclasses
+
+    from ogrg_robot.model.checkpoint import save_checkpoint
+    from ogrg_robot.model.ogrg import position_grid
+    from ogrg_robot.train.rga import _init_from
+
+    config = preset_config("tiny", "rga", image_size=64)
+    assert config.position_features
+    plain_config = dataclasses.replace(config, position_features=False)
+    plain = build_ogrg(plain_config).eval()
+    path = save_checkpoint(tmp_path / "plain.safetensors", plain_config, ogrg=plain)
+    model = build_ogrg(config).eval()
+    _init_from(model, path)
+    image, depth, ids, attn = _inputs(config)
+    with torch.no_grad():
+        torch.testing.assert_close(model(image, depth, ids, attn)["mask"], plain(image, depth, ids, attn)["mask"])
+    grid = position_grid(16)  # (y, x, features): feature 0 is x, 1 is y, both in [-1, 1]
+    assert (grid[:, 0, 0] < 0).all() and (grid[:, -1, 0] > 0).all()  # left of the image is negative x
+    assert (grid[0, :, 1] < 0).all() and (grid[-1, :, 1] > 0).all()  # the top row is negative y

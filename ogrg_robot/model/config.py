@@ -120,6 +120,10 @@ class OGRGConfig:
     visual_weights: str | None = None  # optional local timm Swin checkpoint file
     mask_threshold: float = 0.5
     width_scale_px: float = 100.0  # RGS width map P is the opening in input pixels / 100 (as CROG)
+    # Not in the paper: where each patch is (x, y and a few sinusoids of them, through a zero-initialised
+    # linear map) added after the patch embedding, as Swin's optional absolute position embedding does.
+    # Swin's own position terms are relative, so "the leftmost" or "the bottom center" has little to go on.
+    position_features: bool = False
 
     # --- serialisation -------------------------------------------------------------------
     def to_dict(self) -> dict:
@@ -207,6 +211,7 @@ def _tiny(task: Task) -> OGRGConfig:
         depth=DepthConfig(widths=(16, 32, 64, 128), blocks=(1, 1, 1, 1)),
         mgn=MGNConfig(widths=(16, 32, 64, 128), blocks=(1, 1, 1, 1), decoder_channels=32, image_size=112),
         head_channels=(64, 48, 32),
+        position_features=True,
     )
 
 

@@ -25,6 +25,7 @@ input pixels / config.width_scale_px), all raw regression outputs as in CROG.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -50,6 +51,23 @@ class OGRGFeatures:
     text_in: list[torch.Tensor]  # f_in_l: what the aligner read
 
 
+POSITION_FREQUENCIES = (1, 2, 3, 4)
+
+
+def position_grid(grid: int) -> torch.Tensor:
+    """(grid, grid, 2 + 4 * len(POSITION_FREQUENCIES)) features of each patch centre's place in the image.
+
+    x and y in [-1, 1] (x to the right, y down), then sin and cos of pi * k * x and pi * k * y.
+    """
+    c = (torch.arange(grid, dtype=torch.float32) + 0.5) / grid * 2 - 1
+    y, x = torch.meshgrid(c, c, indexing="ij")
+    feats = [x, y]
+    for k in POSITION_FREQUENCIES:
+        feats += [torch.sin(math.pi * k * x), torch.cos(math.pi * k * x),
+                  torch.sin(math.pi * k * y), torch.cos(math.pi * k * y)]
+    return torch.stack(feats, dim=-1)
+
+
 class OGRG(nn.Module):
     def __init__(self, config: OGRGConfig, load_pretrained: bool = True):
         super().__init__()
@@ -72,6 +90,11 @@ class OGRG(nn.Module):
             self.bypass_v = nn.ModuleList(PatchMerging(dims[i], dims[i + 1]) for i in range(3))
         self.outputs = RGS_OUTPUTS if cfg.task == "rgs" else RGA_OUTPUTS
         self.head = FCNHead(dims, cfg.head_channels, len(self.outputs))
+        self.position = None
+        if cfg.position_features:
+            self.position = nn.Linear(2 + 4 * len(POSITION_FREQUENCIES), dims[0])
+            nn.init.zeros_(self.position.weight)  # starts as the plain network
+            nn.init.zeros_(self.position.bias)
 
     # ------------------------------------------------------------------------------------
     def features(
@@ -95,6 +118,8 @@ class OGRG(nn.Module):
         groups = cfg.text.layers_per_stage() if cfg.bidirectional else (cfg.text.num_layers, 0, 0, 0)
 
         x = self.visual.patch_embed(image)  # (B, H/4, W/4, C_1)
+        if self.position is not None:
+            x = x + self.position(position_grid(x.shape[1]).to(x))  # a constant, cheap to rebuild
         first = 0
         carry_v = carry_l = None  # db: gated fused features on their way to the next aligner
         feats = OGRGFeatures([], [], [], [])
@@ -140,7 +165,7 @@ class OGRG(nn.Module):
     def parts(self) -> dict[str, list[nn.Module]]:
         """The model's parts, as `ogrg model info` counts them."""
         return {
-            "visual": [self.visual],
+            "visual": [self.visual] + ([self.position] if self.position is not None else []),
             "language": [self.text],
             "depth": [self.depth] if self.depth is not None else [],
             "aligners": [self.aligners] + ([self.bypass_v] if self.bypass_v is not None else []),
