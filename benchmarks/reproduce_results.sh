@@ -21,47 +21,55 @@ $OGRG collect --out runs/data/test-spatial --scenes 300 --seed 4 --grasps-per-sc
 $OGRG collect --out runs/data/test --scenes 150 --seed 1 --grasps-per-scene 0
 
 # 2. Grounding: the shipped model and the no-depth ablation with the same budget, side by side at one
-#    thread each: 3000 steps on `train`, then resumed to 9000 on `train-spatial`. (The shipped runs went
-#    800 -> 3000 -> 3030 -> 9000 steps; each resume re-draws the polynomial decay for the new total.)
-for preset in tiny tiny-nodepth; do
+#    thread each. Stage 1: 3000 steps on `train`; stage 2: resumed to 9000 on `train-spatial` (both without
+#    position features, the `-nopos` ablation); stage 3: the `tiny` model (position features, zero-initialised)
+#    started from stage 2 and trained 4500 steps at 5e-4 on `train-spatial`. The shipped runs went
+#    800 -> 3000 -> 3030 -> 9000 and 2000 -> 4500 steps; each resume re-draws the polynomial decay for the new total.
+for depth in "" "-nodepth"; do
   (
-    $OGRG train --task rga --data runs/data/train --preset $preset --out runs/train/$preset-rga \
-      --steps 3000 --batch-size 8 --lr 1e-3 --image-size 160 --threads 1 --freeze-text
-    $OGRG train --task rga --data runs/data/train-spatial --preset $preset --out runs/train/$preset-rga \
+    $OGRG train --task rga --data runs/data/train --preset tiny$depth-nopos --out runs/train/tiny$depth-rga \
+      --steps 3000 --batch-size 8 --lr 1e-3 --image-size 160 --threads 1 --freeze-text \
+      --export runs/export/tiny$depth-rga-3k.safetensors
+    $OGRG train --task rga --data runs/data/train-spatial --preset tiny$depth-nopos --out runs/train/tiny$depth-rga \
       --steps 9000 --batch-size 8 --lr 1e-3 --image-size 160 --threads 1 --freeze-text --resume \
-      --export runs/export/$preset-rga.safetensors
+      --export runs/export/tiny$depth-rga.safetensors
+    $OGRG train --task rga --data runs/data/train-spatial --preset tiny$depth --out runs/train/tiny$depth-pos-rga \
+      --init runs/export/tiny$depth-rga.safetensors --steps 4500 --batch-size 8 --lr 5e-4 --image-size 160 \
+      --threads 1 --freeze-text --export runs/export/tiny$depth-pos-rga.safetensors
   ) &
 done
 wait
 
-# 3. The MGN on every executed grasp attempt (single-pixel, single-rotation labels).
-$OGRG train --task mgn --data runs/data/train --data runs/data/train-grasps --preset tiny --out runs/train/tiny-mgn-2 \
-  --steps 3000 --batch-size 32 --lr 1e-3 --threads 2 --export runs/export/tiny-mgn.safetensors
+# 3. The MGN on every executed grasp attempt (single-pixel, single-rotation labels). About 3.5 epochs:
+#    3000 steps (14 epochs) overfit and grasped less (73.6% with oracle masks against 89.3%).
+$OGRG train --task mgn --data runs/data/train --data runs/data/train-grasps --preset tiny --out runs/train/tiny-mgn-3 \
+  --steps 700 --batch-size 32 --lr 1e-3 --threads 2 --export runs/export/tiny-mgn.safetensors
 
 # 4. RGS on the simulated OCID-VLG-layout fixture, fine-tuned from the grounding model.
 $OGRG rgs fixture --out runs/rgs-fixture --scenes 150 --attempts-per-target 4
-$OGRG rgs train --data runs/rgs-fixture --preset tiny --init runs/export/tiny-rga.safetensors --image-size 160 \
+$OGRG rgs train --data runs/rgs-fixture --preset tiny --init runs/export/tiny-rga-3k.safetensors --image-size 160 \
   --steps 1500 --batch-size 8 --workers 0 --out runs/train/tiny-rgs
 $OGRG rgs eval --checkpoint runs/train/tiny-rgs/ogrg-rgs.safetensors --data runs/rgs-fixture --workers 0 \
   --name "tiny, fine-tuned from RGA (simulated fixture)" --json runs/eval-rgs-tiny.json
 
 # 5. Ship: copy the checkpoints into the package (what `ogrg trial` loads by default).
-cp runs/export/tiny-rga.safetensors ogrg_robot/weights/ogrg-tiny-rga.safetensors
-cp runs/export/tiny-rga.json ogrg_robot/weights/ogrg-tiny-rga.json
+cp runs/export/tiny-pos-rga.safetensors ogrg_robot/weights/ogrg-tiny-rga.safetensors
+cp runs/export/tiny-pos-rga.json ogrg_robot/weights/ogrg-tiny-rga.json
 cp runs/export/tiny-mgn.safetensors ogrg_robot/weights/mgn-tiny.safetensors
 cp runs/export/tiny-mgn.json ogrg_robot/weights/mgn-tiny.json
 cp runs/train/tiny-rgs/ogrg-rgs.safetensors ogrg_robot/weights/ogrg-tiny-rgs.safetensors
 cp runs/train/tiny-rgs/ogrg-rgs.json ogrg_robot/weights/ogrg-tiny-rgs.json
 
 # 6. Evaluation: grounding oIoU per instruction kind, and grasp success on the paper's protocol.
-for preset in tiny tiny-nodepth; do
-  $OGRG eval --protocol grounding --scenes runs/data/test-spatial --checkpoint runs/export/$preset-rga.safetensors \
-    --json runs/eval-grounding-$preset.json
+# the shipped model and its ablation, then the same without position features (stage 2) and stage 1
+for run in tiny-pos-rga tiny-nodepth-pos-rga tiny-rga tiny-nodepth-rga tiny-rga-3k; do
+  $OGRG eval --protocol grounding --scenes runs/data/test-spatial --checkpoint runs/export/$run.safetensors \
+    --json runs/eval-grounding-$run.json
 done
 $OGRG eval --protocol paper --cases 1600 --grounder model --grasp mgn --json runs/eval-paper-tiny.json
-CASES=${CASES:-600}
+CASES=${CASES:-300}
 $OGRG eval --protocol paper --cases "$CASES" --grounder model --grasp mgn \
-  --checkpoint runs/export/tiny-nodepth-rga.safetensors --json runs/eval-paper-tiny-nodepth.json
+  --checkpoint runs/export/tiny-nodepth-pos-rga.safetensors --json runs/eval-paper-tiny-nodepth.json
 $OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp mgn --json runs/eval-paper-oracle-mgn.json
 $OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp geometric --json runs/eval-paper-oracle-geometric.json
 $OGRG eval --protocol mixed --cases 100 --grounder oracle --grasp geometric --json runs/eval-oracle-mixed.json

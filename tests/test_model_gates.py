@@ -72,15 +72,14 @@ def test_depth_reaches_the_aligner_of_stage_one_only_through_the_fusion():
 
 def test_position_features_start_as_the_plain_model_and_say_where_each_patch_is(tmp_path):
     """`tiny` adds zero-initialised position features: fine-tuning a model without them starts where it was."""
-    import dataclasses
-
     from ogrg_robot.model.checkpoint import save_checkpoint
     from ogrg_robot.model.ogrg import position_grid
     from ogrg_robot.train.rga import _init_from
 
     config = preset_config("tiny", "rga", image_size=64)
-    assert config.position_features
-    plain_config = dataclasses.replace(config, position_features=False)
+    plain_config = preset_config("tiny-nopos", "rga", image_size=64)  # the ablation without them
+    assert config.position_features and not plain_config.position_features
+    assert not preset_config("paper").position_features  # the paper's model stays as published
     plain = build_ogrg(plain_config).eval()
     path = save_checkpoint(tmp_path / "plain.safetensors", plain_config, ogrg=plain)
     model = build_ogrg(config).eval()
