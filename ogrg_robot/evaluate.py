@@ -72,20 +72,22 @@ class GraspReport:
         return "\n".join(lines)
 
 
-def paper_cases(cases: int, seed: int) -> list[Case]:
+def paper_case(index: int, seed: int) -> Case:
+    """Case ``index`` of the paper protocol: a pure function of (seed, index)."""
     from ogrg_robot.sim import scenes
     from ogrg_robot.sim.catalog import CATALOG
     from ogrg_robot.sim.scene import HELDOUT_BACKGROUNDS, TRAIN_BACKGROUNDS
 
-    out = []
-    for index in range(cases):
-        background_set, n_objects, kind = PAPER_SETTINGS[index % len(PAPER_SETTINGS)]
-        rng = np.random.default_rng([seed, index])
-        pool = TRAIN_BACKGROUNDS if background_set == "seen" else HELDOUT_BACKGROUNDS
-        name = CATALOG[(index // len(PAPER_SETTINGS)) % len(CATALOG)].name
-        spec = scenes.grasp_eval_scene(rng, name, n_objects, int(rng.choice(list(pool))))
-        out.append(Case(index, f"{background_set}/{n_objects}-obj/{kind}", spec, kind))
-    return out
+    background_set, n_objects, kind = PAPER_SETTINGS[index % len(PAPER_SETTINGS)]
+    rng = np.random.default_rng([seed, index])
+    pool = TRAIN_BACKGROUNDS if background_set == "seen" else HELDOUT_BACKGROUNDS
+    name = CATALOG[(index // len(PAPER_SETTINGS)) % len(CATALOG)].name
+    spec = scenes.grasp_eval_scene(rng, name, n_objects, int(rng.choice(list(pool))))
+    return Case(index, f"{background_set}/{n_objects}-obj/{kind}", spec, kind)
+
+
+def paper_cases(cases: int, seed: int) -> list[Case]:
+    return [paper_case(index, seed) for index in range(cases)]
 
 
 def mixed_cases(cases: int, seed: int) -> list[Case]:

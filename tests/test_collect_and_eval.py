@@ -162,3 +162,12 @@ def test_torchrun_two_processes_train_the_mgn(collected, tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "trained 2 steps" in proc.stdout
     assert (tmp_path / "ddp" / "checkpoint" / "model.safetensors").is_file()
+
+
+def test_a_protocol_case_with_three_big_boxes_draws_distractors_that_fit():
+    """Case 986 of the default 1600 (three tissue boxes, a cracker box among 7) did not fit at the first draw."""
+    from ogrg_robot.evaluate import paper_case
+
+    case = paper_case(986, seed=1000)
+    names = [p.name for p in case.spec.objects]
+    assert case.setting == "seen/7-obj/rel" and len(names) == 7 and names.count("tissue_box") == 3

@@ -37,6 +37,7 @@ DROP_SLACK = 0.01  # m added around dropped objects, which land near, not at, th
 PLACEMENT_TRIES = 100  # random positions tried per object
 SCENE_TRIES = 100  # fresh starts before giving up on a scene
 DROPPED_SCENE_TRIES = 3  # ... with the extra room for a drop, before falling back to the spacing at rest
+DISTRACTOR_DRAWS = 10  # grasp-protocol scenes: distractor sets tried before giving up
 
 DEMO_INSTRUCTION = "pass the mustard bottle below the sponge"
 
@@ -311,16 +312,19 @@ def grasp_eval_scene(rng: np.random.Generator | int, name: str, n_objects: int, 
         raise ValueError(f"the grasp protocol uses 4 or 7 objects, not {n_objects}")
     catalog.get(name)
     others = [o.name for o in catalog.CATALOG if o.name != name]
-    distractors = [others[i] for i in rng.choice(len(others), size=n_objects - 3, replace=False)]
-    names = [name] * 3 + distractors
-    names = [names[i] for i in rng.permutation(len(names))]
-    # Room for the drop where it fits; else (three long boxes and more) the spacing of objects at rest.
-    spacing = "dropped"
-    objects = _place(rng, names, dropped=True, scene_tries=DROPPED_SCENE_TRIES)
-    if objects is None:
-        spacing = "rest"
-        objects = _place(rng, names)
-    if objects is None:
+    for _ in range(DISTRACTOR_DRAWS):  # three big boxes and big distractors may not fit: draw others
+        distractors = [others[i] for i in rng.choice(len(others), size=n_objects - 3, replace=False)]
+        names = [name] * 3 + distractors
+        names = [names[i] for i in rng.permutation(len(names))]
+        # Room for the drop where it fits; else (three long boxes and more) the spacing of objects at rest.
+        spacing = "dropped"
+        objects = _place(rng, names, dropped=True, scene_tries=DROPPED_SCENE_TRIES)
+        if objects is None:
+            spacing = "rest"
+            objects = _place(rng, names)
+        if objects is not None:
+            break
+    else:
         raise _cannot_place(names)
     return SceneSpec(tuple(objects), background=int(background), seed=int(rng.integers(2**31)),
                      drop_height=DROP_HEIGHT,
