@@ -13,7 +13,7 @@ export HF_HUB_OFFLINE=1
 #                   each, spatial ones mostly naming a repeated object (grounding stage 2)
 #    train-grasps:  700 scenes, half protocol-style, 4 executed grasp attempts each (MGN)
 #    test-spatial:  300 held-out scenes drawn like train-spatial (grounding table); test: 150 random ones
-$OGRG collect --out runs/data/train --scenes 1200 --seed 0 --grasps-per-scene 3 --workers 2
+$OGRG collect --out runs/data/train --scenes 1200 --seed 0 --grasps-per-scene 3 --repeated-target-share 0 --workers 2
 $OGRG collect --out runs/data/train-spatial --scenes 5000 --seed 2 --grasps-per-scene 0 --protocol-share 0.5 \
   --instructions-per-kind 2 --workers 2
 $OGRG collect --out runs/data/train-grasps --scenes 700 --seed 3 --grasps-per-scene 4 --protocol-share 0.5 --workers 2

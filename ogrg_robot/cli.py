@@ -76,17 +76,20 @@ def collect(
     shard: str = typer.Option("0/1", help="i/n: collect only scenes with index % n == i."),
     instructions_per_kind: int = typer.Option(1, help="Instructions generated per kind (abs, rel, attr_cls, attr_base) per scene."),
     protocol_share: float = typer.Option(0.0, help="Share of scenes laid out as the grasp protocol: three identical instances among distractors."),
+    repeated_target_share: float = typer.Option(0.8, help="Share of spatial instructions that name one of a repeated object's instances (0: as collections before it existed)."),
 ) -> None:
     """Collect simulated visual-language-grasp triplets for RGA training and evaluation."""
     from ogrg_robot.sim.collect import CollectConfig, collect as run_collect, parse_shard
 
     if backgrounds not in ("train", "heldout"):
         raise OgrgError(f"--backgrounds takes train or heldout, got '{backgrounds}'")
-    if not 0.0 <= protocol_share <= 1.0:
-        raise OgrgError(f"--protocol-share is a fraction from 0 to 1, got {protocol_share}")
+    for name, share in (("protocol-share", protocol_share), ("repeated-target-share", repeated_target_share)):
+        if not 0.0 <= share <= 1.0:
+            raise OgrgError(f"--{name} is a fraction from 0 to 1, got {share}")
     cfg = CollectConfig(out_dir=out, scenes=scenes, seed=seed, grasps_per_scene=grasps_per_scene,
                         backgrounds=backgrounds, workers=workers, shard=parse_shard(shard),
-                        instructions_per_kind=instructions_per_kind, protocol_share=protocol_share)
+                        instructions_per_kind=instructions_per_kind, protocol_share=protocol_share,
+                        repeated_target_share=repeated_target_share)
     written = run_collect(cfg)
     typer.echo(f"wrote {written} scenes to {out}")
 

@@ -136,7 +136,8 @@ class SceneCollector:
         for kind in KINDS:
             for _ in range(self.cfg.instructions_per_kind):
                 ins = None
-                if kind in ("abs", "rel") and repeated and rng.random() < self.cfg.repeated_target_share:
+                share = self.cfg.repeated_target_share  # 0 draws nothing: data sets collected before stay the same
+                if kind in ("abs", "rel") and repeated and share > 0 and rng.random() < share:
                     ins = language.generate(objects, rng, kind=kind, targets=repeated)
                 if ins is None:
                     ins = language.generate(objects, rng, kind=kind)
@@ -172,9 +173,9 @@ class SceneCollector:
     def _scene(self, rng: np.random.Generator):
         from ogrg_robot.sim import catalog, scenes
 
-        background = self._background(rng)
-        if rng.random() < self.cfg.protocol_share:
+        if self.cfg.protocol_share > 0 and rng.random() < self.cfg.protocol_share:
             name = catalog.CATALOG[int(rng.integers(len(catalog.CATALOG)))].name
+            background = self._background(rng)
             try:
                 return scenes.grasp_eval_scene(rng, name, int(rng.choice([4, 7])), background)
             except OgrgError:
@@ -183,7 +184,7 @@ class SceneCollector:
             rng,
             n_objects=int(rng.integers(self.cfg.min_objects, self.cfg.max_objects + 1)),
             duplicates=bool(rng.random() < 0.5),
-            background=background,
+            background=self._background(rng),
         )
 
     def _background(self, rng: np.random.Generator) -> int:
