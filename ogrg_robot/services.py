@@ -35,7 +35,8 @@ def file_hash(path: Path | None) -> str:
 
 
 # On the simulated rig "auto" means the oracle grounder for now: the shipped tiny model reaches
-# 71 average oIoU (README), too often the wrong object for a default. Real rigs have no oracle.
+# 78 average oIoU and still picks the wrong bottle in the demo scene (README), so it cannot be the
+# default of the README's first command yet. Real rigs have no oracle.
 SIM_PREFERS_MODEL = False
 
 
