@@ -44,6 +44,8 @@ wait
 #    3000 steps (14 epochs) overfit and grasped less (73.6% with oracle masks against 89.3%).
 $OGRG train --task mgn --data runs/data/train --data runs/data/train-grasps --preset tiny --out runs/train/tiny-mgn-3 \
   --steps 700 --batch-size 32 --lr 1e-3 --threads 2 --export runs/export/tiny-mgn.safetensors
+# (the overfit one: the same with --steps 3000 --out runs/train/tiny-mgn-2 --export runs/export/tiny-mgn-2.safetensors,
+#  then `eval --protocol paper --cases 300 --grounder oracle --grasp mgn --mgn-checkpoint runs/export/tiny-mgn-2.safetensors`)
 
 # 4. RGS on the simulated OCID-VLG-layout fixture, fine-tuned from the grounding model.
 $OGRG rgs fixture --out runs/rgs-fixture --scenes 150 --attempts-per-target 4
@@ -62,7 +64,7 @@ cp runs/train/tiny-rgs/ogrg-rgs.json ogrg_robot/weights/ogrg-tiny-rgs.json
 
 # 6. Evaluation: grounding oIoU per instruction kind, and grasp success on the paper's protocol.
 # the shipped model and its ablation, then the same without position features (stage 2) and stage 1
-for run in tiny-pos-rga tiny-nodepth-pos-rga tiny-rga tiny-nodepth-rga tiny-rga-3k; do
+for run in tiny-pos-rga tiny-nodepth-pos-rga tiny-rga tiny-nodepth-rga tiny-rga-3k tiny-nodepth-rga-3k; do
   $OGRG eval --protocol grounding --scenes runs/data/test-spatial --checkpoint runs/export/$run.safetensors \
     --json runs/eval-grounding-$run.json
 done
@@ -73,6 +75,9 @@ $OGRG eval --protocol paper --cases "$CASES" --grounder model --grasp mgn \
 $OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp mgn --json runs/eval-paper-oracle-mgn.json
 $OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp geometric --json runs/eval-paper-oracle-geometric.json
 $OGRG eval --protocol mixed --cases 100 --grounder oracle --grasp geometric --json runs/eval-oracle-mixed.json
+# RGS in the loop against RGA + MGN on the same 60 mixed scenes
+$OGRG eval --protocol mixed --cases 60 --grasp rgs --json runs/eval-mixed-rgs.json
+$OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --json runs/eval-mixed-mgn.json
 
 # 7. Timings.
 .venv/bin/python benchmarks/bench_trial.py --trials 20 --grounder model --grasp mgn

@@ -72,9 +72,8 @@ def test_depth_reaches_the_aligner_of_stage_one_only_through_the_fusion():
 
 def test_position_features_start_as_the_plain_model_and_say_where_each_patch_is(tmp_path):
     """`tiny` adds zero-initialised position features: fine-tuning a model without them starts where it was."""
-    from ogrg_robot.model.checkpoint import save_checkpoint
+    from ogrg_robot.model.checkpoint import load_fitting, save_checkpoint
     from ogrg_robot.model.ogrg import position_grid
-    from ogrg_robot.train.rga import _init_from
 
     config = preset_config("tiny", "rga", image_size=64)
     plain_config = preset_config("tiny-nopos", "rga", image_size=64)  # the ablation without them
@@ -83,7 +82,7 @@ def test_position_features_start_as_the_plain_model_and_say_where_each_patch_is(
     plain = build_ogrg(plain_config).eval()
     path = save_checkpoint(tmp_path / "plain.safetensors", plain_config, ogrg=plain)
     model = build_ogrg(config).eval()
-    _init_from(model, path)
+    load_fitting(model, path)
     image, depth, ids, attn = _inputs(config)
     with torch.no_grad():
         torch.testing.assert_close(model(image, depth, ids, attn)["mask"], plain(image, depth, ids, attn)["mask"])

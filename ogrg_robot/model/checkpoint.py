@@ -128,13 +128,38 @@ def load_ogrg(path: str | Path, expect: str | OGRGConfig | None = None, device: 
                         "give an OGRG checkpoint")
     _check_expected(path, config, expect)
     model = OGRG(config, load_pretrained=False)
-    if meta.get("text_weights") == "source":  # the frozen text encoder comes from its pretrained source
-        from ogrg_robot.model.backbones import TextEncoder
-
-        model.text = TextEncoder(config.text, load_weights=True)
-        tensors = {**tensors, **{TEXT_PREFIX + k: v for k, v in model.text.state_dict().items()}}
-    _load_part(path, model, "ogrg", tensors)
+    _load_part(path, model, "ogrg", _with_source_text(model, meta, tensors))
     return model.to(device).eval(), config
+
+
+def _with_source_text(model: nn.Module, meta: dict[str, str], tensors: dict[str, torch.Tensor]):
+    """``tensors`` completed with the text encoder a file omits (frozen at its source): loaded from there."""
+    if meta.get("text_weights") != "source":
+        return tensors
+    from ogrg_robot.model.backbones import TextEncoder
+
+    model.text = TextEncoder(model.config.text, load_weights=True)
+    return {**tensors, **{TEXT_PREFIX + k: v for k, v in model.text.state_dict().items()}}
+
+
+def load_fitting(model: nn.Module, path: str | Path) -> bool:
+    """Start an OGRG ``model`` from every tensor of ``path``'s OGRG part that fits it (by name and shape).
+
+    For fine-tuning into another task or architecture (RGA -> RGS, a part added); the parts that do
+    not fit keep their fresh values. Returns whether the file's text encoder was frozen at its source
+    (loaded from there), so the caller can keep it frozen.
+    """
+    _, meta, tensors = read_checkpoint(path)
+    tensors = _with_source_text(model, meta, tensors)
+    own = model.state_dict()
+    fitting = {k[len("ogrg."):]: v for k, v in tensors.items()
+               if k.startswith("ogrg.") and k[len("ogrg."):] in own and own[k[len("ogrg."):]].shape == v.shape}
+    if len(fitting) < len(own) // 2:
+        raise OgrgError(f"checkpoint {path} does not fit this model ({len(fitting)} of {len(own)} tensors): "
+                        "start from a preset instead")
+    with torch.no_grad():
+        model.load_state_dict(fitting, strict=False)
+    return meta.get("text_weights") == "source"
 
 
 def load_mgn(path: str | Path, expect: str | OGRGConfig | None = None, device: str | torch.device = "cpu"):

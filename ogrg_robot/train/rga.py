@@ -135,23 +135,6 @@ def _config(preset: str, image_size: int | None) -> OGRGConfig:
     return dataclasses.replace(config, image_size=image_size) if image_size else config
 
 
-def _init_from(model, path: Path) -> None:
-    """Start ``model`` from every tensor of an OGRG checkpoint that fits it (e.g. before a part was added)."""
-    from ogrg_robot.model.checkpoint import TEXT_PREFIX, read_checkpoint
-
-    _, meta, tensors = read_checkpoint(path)
-    own = model.state_dict()
-    fitting = {k[len("ogrg."):]: v for k, v in tensors.items()
-               if k.startswith("ogrg.") and own.get(k[len("ogrg."):]) is not None
-               and own[k[len("ogrg."):]].shape == v.shape}
-    text_from_source = meta.get("text_weights") == "source"  # the file omits the frozen text encoder
-    expected = [k for k in own if not (text_from_source and ("ogrg." + k).startswith(TEXT_PREFIX))]
-    if len(fitting) < len(expected) // 2:
-        raise OgrgError(f"checkpoint {path} does not fit this model ({len(fitting)} of {len(expected)} tensors): "
-                        "start from a preset instead")
-    model.load_state_dict(fitting, strict=False)
-
-
 def train_grounding(scene_dir: Path, preset: str, cfg, export: Path | None = None, image_size: int | None = None,
                     freeze_text: bool = False, init: Path | None = None):
     """Train OGRG-RGA on collected scenes; ``export`` writes the final model as a checkpoint file.
@@ -159,14 +142,14 @@ def train_grounding(scene_dir: Path, preset: str, cfg, export: Path | None = Non
     ``init``: start from the tensors of this checkpoint that fit (the rest as a fresh model has them).
     """
     from ogrg_robot.model.backbones import load_tokenizer
-    from ogrg_robot.model.checkpoint import save_checkpoint
+    from ogrg_robot.model.checkpoint import load_fitting, save_checkpoint
     from ogrg_robot.model.ogrg import OGRG
     from ogrg_robot.train.engine import dist_info, train
 
     config = _config(preset, image_size)
     model = OGRG(config, load_pretrained=not cfg.resume)
     if init is not None and not cfg.resume:
-        _init_from(model, init)
+        load_fitting(model, init)
     if freeze_text:
         # The pretrained BERT stays as shipped (its features still pass through the aligners'
         # gated updates); a checkpoint then needs no copy of it, which keeps `tiny` under 30 MB.

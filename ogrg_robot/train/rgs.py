@@ -150,37 +150,21 @@ def _model_from_checkpoint(init: str | Path):
 
     Fine-tuning from the RGA grounding model keeps its backbones and aligners; the parts RGS
     has and RGA lacks (the head's grasp channels, the last aligner's visual gate) start fresh.
+    A text encoder the file kept frozen at its pretrained source stays frozen (and out of the file).
     """
-    import torch
-
-    from ogrg_robot.model.checkpoint import load_ogrg, read_checkpoint
+    from ogrg_robot.model.checkpoint import load_fitting, load_ogrg, read_checkpoint
     from ogrg_robot.model.config import resolve_config
     from ogrg_robot.model.ogrg import OGRG
 
-    config, meta, tensors = read_checkpoint(init)
+    config, meta, _ = read_checkpoint(init)
     if config.task == "rgs":
-        model, config = load_ogrg(init)
-        if meta.get("text_weights") == "source":
-            model.text.requires_grad_(False)  # it was frozen: keep it so, and out of the checkpoint
-        return model.train()
-    config = resolve_config(config, task="rgs")
-    model = OGRG(config, load_pretrained=False)
-    if meta.get("text_weights") == "source":
-        # The RGA model kept its text encoder frozen at the pretrained weights, which its file
-        # omits: load them from their source and keep them frozen here too.
-        from ogrg_robot.model.backbones import TextEncoder
-        from ogrg_robot.model.checkpoint import TEXT_PREFIX
-
-        model.text = TextEncoder(config.text, load_weights=True).requires_grad_(False)
-        tensors = {**tensors, **{TEXT_PREFIX + k: v for k, v in model.text.state_dict().items()}}
-    own = model.state_dict()
-    fitting = {k[len("ogrg."):]: v for k, v in tensors.items()
-               if k.startswith("ogrg.") and k[len("ogrg."):] in own and own[k[len("ogrg."):]].shape == v.shape}
-    if len(fitting) < len(own) // 2:
-        raise OgrgError(f"checkpoint {init} does not fit the RGS model of its own config ({len(fitting)} of "
-                        f"{len(own)} tensors); start from a preset instead")
-    with torch.no_grad():
-        model.load_state_dict(fitting, strict=False)
+        model, _ = load_ogrg(init)  # all of it, strictly
+        frozen_text = meta.get("text_weights") == "source"
+    else:
+        model = OGRG(resolve_config(config, task="rgs"), load_pretrained=False)
+        frozen_text = load_fitting(model, init)
+    if frozen_text:
+        model.text.requires_grad_(False)
     return model.train()
 
 
