@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -128,9 +129,7 @@ class SceneCollector:
         rng = np.random.default_rng([self.cfg.seed, index])
         spec = self._scene(rng)
         frame, objects = self._load(spec)
-        counts: dict[str, int] = {}
-        for o in objects:
-            counts[o.name] = counts.get(o.name, 0) + 1
+        counts = Counter(o.name for o in objects)
         repeated = [o.instance_id for o in objects if counts[o.name] > 1]
         instructions = []
         for kind in KINDS:
