@@ -185,9 +185,9 @@ def evaluate(
         from ogrg_robot.loop import Services
         from ogrg_robot.motion.kinematics import ArmKinematics
 
-        g_name, p_name = svc.resolve_choice(grounder, grasp, task)
-        return Services(grounder=svc.make_grounder(g_name, rig, checkpoint, "rgs" if p_name == "rgs" else task),
-                        predictor=svc.make_predictor(p_name, mgn_checkpoint), kinematics=ArmKinematics())
+        choice = svc.resolve_choice(grounder, grasp, task)
+        return Services(grounder=svc.make_grounder(choice.grounder, rig, checkpoint, choice.task),
+                        predictor=svc.make_predictor(choice.grasp, mgn_checkpoint), kinematics=ArmKinematics())
 
     report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed)
     typer.echo(f"method: {report.method}")

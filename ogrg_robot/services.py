@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 from pathlib import Path
+from typing import NamedTuple
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.rig import Rig
@@ -40,7 +41,13 @@ def file_hash(path: Path | None) -> str:
 SIM_PREFERS_MODEL = False
 
 
-def resolve_choice(grounder: str, grasp: str, task: str, simulated: bool = True) -> tuple[str, str]:
+class Choice(NamedTuple):
+    grounder: str  # "model" or "oracle"
+    grasp: str  # "mgn", "geometric" or "rgs"
+    task: str  # the model the grounder loads: "rgs" whenever the grasp comes from RGS maps
+
+
+def resolve_choice(grounder: str, grasp: str, task: str, simulated: bool = True) -> Choice:
     """Turn "auto" into a concrete choice: on real rigs the shipped model; in simulation see SIM_PREFERS_MODEL."""
     if grounder not in GROUNDERS:
         raise OgrgError(f"unknown grounder '{grounder}'; choose one of {', '.join(GROUNDERS)}")
@@ -50,13 +57,13 @@ def resolve_choice(grounder: str, grasp: str, task: str, simulated: bool = True)
         if grounder == "oracle":
             raise OgrgError("the rgs grasp comes from an RGS model's quality/angle/width maps, which the oracle "
                             "does not have: use --grounder model (or auto)")
-        return "model", "rgs"
+        return Choice("model", "rgs", "rgs")
     if grounder == "auto":
         prefer_model = not simulated or (SIM_PREFERS_MODEL and shipped_model_available())
         grounder = "model" if prefer_model else "oracle"
     if grasp == "auto":
         grasp = "mgn" if grounder == "model" else "geometric"
-    return grounder, grasp
+    return Choice(grounder, grasp, task)
 
 
 def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, task: str = "rga"):

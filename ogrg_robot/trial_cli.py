@@ -41,10 +41,9 @@ def build_services(rig: Rig, *, task: str, grounder: str, grasp: str, checkpoint
     from ogrg_robot.loop import Services
     from ogrg_robot.motion.kinematics import ArmKinematics
 
-    grounder_name, grasp_name = svc.resolve_choice(grounder, grasp, task, simulated=not rig.is_real)
-    task = "rgs" if grasp_name == "rgs" else task  # the grasp comes from an RGS model's maps
-    ground = svc.make_grounder(grounder_name, rig, checkpoint, task)
-    predictor = svc.make_predictor(grasp_name, mgn_checkpoint)
+    choice = svc.resolve_choice(grounder, grasp, task, simulated=not rig.is_real)
+    ground = svc.make_grounder(choice.grounder, rig, checkpoint, choice.task)
+    predictor = svc.make_predictor(choice.grasp, mgn_checkpoint)
     kinematics = ArmKinematics()
     ledger = recorder_factory = None
     if data_root is not None:
@@ -59,8 +58,8 @@ def build_services(rig: Rig, *, task: str, grounder: str, grasp: str, checkpoint
             return TrialRecorder(recordings / f"{trial_id}.rrd", trial_id, metadata,
                                  urdf_path=panda_urdf_path(), fk=kinematics.fk, spawn_viewer=view)
 
-    shipped = svc.SHIPPED_RGS if task == "rgs" else svc.SHIPPED_GROUNDER
-    ckpt_hash = svc.file_hash(checkpoint or (shipped if grounder_name == "model" else None))
+    shipped = svc.SHIPPED_RGS if choice.task == "rgs" else svc.SHIPPED_GROUNDER
+    ckpt_hash = svc.file_hash(checkpoint or (shipped if choice.grounder == "model" else None))
     return Services(grounder=ground, predictor=predictor, kinematics=kinematics, ledger=ledger,
                     recorder_factory=recorder_factory, confirm=None if assume_yes else _confirm,
                     operator=operator, checkpoint_hash=ckpt_hash)

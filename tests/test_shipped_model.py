@@ -25,9 +25,9 @@ def test_shipped_checkpoints_are_small_and_describe_their_model():
 def test_rgs_trial_takes_its_grasp_from_the_shipped_rgs_maps_on_the_simulated_rig():
     rig = open_rig(sim_config(), scene=scenes.demo_scene())
     try:
-        grounder_name, grasp_name = services.resolve_choice("auto", "auto", "rgs")
-        svc = Services(grounder=services.make_grounder(grounder_name, rig, task="rgs"),
-                       predictor=services.make_predictor(grasp_name), kinematics=ArmKinematics())
+        choice = services.resolve_choice("auto", "auto", "rgs")
+        svc = Services(grounder=services.make_grounder(choice.grounder, rig, task=choice.task),
+                       predictor=services.make_predictor(choice.grasp), kinematics=ArmKinematics())
         outcome = run_trial(rig, svc, "pass the sponge", until_verify=True)
         assert outcome.grounding_correct and outcome.grasp_success, outcome.summary
     finally:
@@ -50,7 +50,7 @@ def test_shipped_model_grounds_and_grasps_the_sponge_in_the_demo_scene(instructi
 def test_the_rgs_grasp_comes_from_an_rgs_model_never_from_the_oracle():
     from ogrg_robot.errors import OgrgError
 
-    assert services.resolve_choice("auto", "rgs", "rga") == ("model", "rgs")
-    assert services.resolve_choice("auto", "auto", "rgs") == ("model", "rgs")
+    assert services.resolve_choice("auto", "rgs", "rga") == ("model", "rgs", "rgs")
+    assert services.resolve_choice("auto", "auto", "rgs") == ("model", "rgs", "rgs")
     with pytest.raises(OgrgError, match="use --grounder model"):
         services.resolve_choice("oracle", "auto", "rgs")
