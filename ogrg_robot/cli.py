@@ -16,7 +16,7 @@ from ogrg_robot.errors import OgrgError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Language-guided grasping with OGRG on a Franka arm with a soft gripper, or its simulation.")
-model_app = typer.Typer(no_args_is_help=True, help="Inspect OGRG model presets.")
+model_app = typer.Typer(no_args_is_help=True, help="Inspect OGRG model presets; export a training run.")
 rig_app = typer.Typer(no_args_is_help=True, help="Check a rig's devices.")
 app.add_typer(model_app, name="model")
 app.add_typer(rig_app, name="rig")
@@ -228,6 +228,16 @@ def model_info(preset: str = typer.Option("tiny", help="Preset name, e.g. tiny, 
     from ogrg_robot.model.info import model_info as info
 
     typer.echo(info(preset, task))
+
+
+@model_app.command("export")
+def model_export(run: Path = typer.Argument(..., help="The --out folder of an `ogrg train --task rga|mgn` run."),
+                 out: Path = typer.Argument(..., help="The checkpoint file to write (.safetensors).")) -> None:
+    """The run's latest checkpoint as a file `ogrg trial` and `ogrg eval` load, while it still trains."""
+    from ogrg_robot.train.rga import export_run
+
+    part, step = export_run(run, out)
+    typer.echo(f"wrote {out} ({'MGN' if part == 'mgn' else 'OGRG grounding model'} at step {step})")
 
 
 @rig_app.command("check")

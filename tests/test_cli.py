@@ -44,6 +44,7 @@ def test_bad_input_gives_one_line_errors(tmp_path):
         (("trial", "--instruction", "pass the red cup", "--rig", str(tmp_path / "none.toml")), "does not exist"),
         (("trial", "--instruction", "x", "--checkpoint", str(tmp_path / "bad.safetensors"), "--grounder", "model"),
          "checkpoint"),
+        (("model", "export", str(tmp_path), str(tmp_path / "run.safetensors")), "no training checkpoint"),
     ]:
         if "bad.safetensors" in " ".join(args):
             (tmp_path / "bad.safetensors").write_bytes(b"not a checkpoint")

@@ -149,6 +149,16 @@ def test_a_few_training_steps_lower_the_grounding_and_mgn_losses(collected, tmp_
     grounding.mask[100:110, 150:160] = True
     grasp = load_predictor(tmp_path / "m.safetensors").predict(frame, grounding)
     assert grasp is not None and grounding.mask[int(round(grasp.v)), int(round(grasp.u))]
+    # `ogrg model export` turns a run's latest checkpoint into the same model, to evaluate a run while it trains.
+    from ogrg_robot.train.rga import export_run
+
+    assert export_run(tmp_path / "g", tmp_path / "g-run.safetensors") == ("ogrg", 12)
+    exported = load_grounder(tmp_path / "g-run.safetensors").ground(frame, "pick up the red cup")
+    np.testing.assert_array_equal(exported.score, load_grounder(tmp_path / "g.safetensors").ground(
+        frame, "pick up the red cup").score)
+    assert export_run(tmp_path / "m", tmp_path / "m-run.safetensors") == ("mgn", 12)
+    np.testing.assert_array_equal(load_predictor(tmp_path / "m-run.safetensors").affordances(frame, grounding.mask),
+                                  load_predictor(tmp_path / "m.safetensors").affordances(frame, grounding.mask))
 
 
 def test_torchrun_two_processes_train_the_mgn(collected, tmp_path):

@@ -174,3 +174,37 @@ def train_mgn(scene_dir: Path, preset: str, cfg, export: Path | None = None, ima
     if export is not None and dist_info().is_main:
         save_checkpoint(export, config, mgn=model.eval())
     return result
+
+
+def export_run(run_dir: Path, out: Path) -> tuple[str, int]:
+    """The latest checkpoint of an `ogrg train --task rga|mgn` run as a file `ogrg trial` loads.
+
+    Lets a long run be evaluated while it trains (its `--export` is written only at the end).
+    Returns the part ("ogrg" or "mgn") and the step the checkpoint was taken at.
+    """
+    from safetensors import safe_open
+
+    from ogrg_robot.model.checkpoint import save_checkpoint
+    from ogrg_robot.model.mgn import MGN
+    from ogrg_robot.model.ogrg import OGRG
+    from ogrg_robot.train.engine import STATE_JSON, WEIGHTS_FILE, checkpoint_dir, load_weights
+
+    folder = checkpoint_dir(run_dir)
+    if not (folder / STATE_JSON).is_file():
+        raise OgrgError(f"no training checkpoint in {run_dir}: pass the --out folder of an `ogrg train` run "
+                        "that has written one (every 500 steps)")
+    state = json.loads((folder / STATE_JSON).read_text())
+    if not state.get("model_config"):
+        raise OgrgError(f"the checkpoint in {run_dir} does not record its model's config; it cannot be exported")
+    config = OGRGConfig.from_dict(state["model_config"])
+    with safe_open(str(folder / WEIGHTS_FILE), framework="pt") as f:
+        is_mgn = all(key.startswith(("trunk.", "grasp_net.")) for key in f.keys())
+    model = MGN(config.mgn, load_pretrained=False) if is_mgn else OGRG(config, load_pretrained=True)
+    pretrained_text = None if is_mgn else {k: v.clone() for k, v in model.text.state_dict().items()}
+    load_weights(model, folder / WEIGHTS_FILE)
+    if pretrained_text is not None and all(torch.equal(v, pretrained_text[k])
+                                           for k, v in model.text.state_dict().items()):
+        model.text.requires_grad_(False)  # trained with --freeze-text: the file need not copy it
+    part = "mgn" if is_mgn else "ogrg"
+    save_checkpoint(out, config, **{part: model.eval()})
+    return part, int(state["step"])
