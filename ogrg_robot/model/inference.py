@@ -19,16 +19,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from scipy.special import expit  # a sigmoid that does not overflow on large logits
 import torch
 
 from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.model.config import OGRGConfig
 from ogrg_robot.model.preprocess import letterbox_array, prepare_frame, tokenize, unletterbox
 from ogrg_robot.perception import Grounding, PixelGrasp
-
-
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-x))
 
 
 class OGRGGrounder:
@@ -58,7 +55,7 @@ class OGRGGrounder:
             attn.to(self.device),
         )
         logits = {k: v[0, 0].float().cpu().numpy() for k, v in out.items()}
-        score = np.clip(unletterbox(_sigmoid(logits["mask"]), x.box), 0.0, 1.0)
+        score = np.clip(unletterbox(expit(logits["mask"]), x.box), 0.0, 1.0)
         maps: dict[str, np.ndarray] = {}
         if cfg.task == "rgs":
             maps["quality"] = np.clip(unletterbox(logits["quality"], x.box), 0.0, 1.0)

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.special import expit  # a sigmoid that does not overflow on large logits
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.grasp.codec import PEAK_THRESHOLD, QUALITY_SIGMA_PX, decode_peaks, encode_grasp_maps
@@ -251,10 +252,6 @@ class RgsEvalReport:
         return dataclasses.asdict(self)
 
 
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-x))
-
-
 def predict_sample(outputs: dict[str, np.ndarray], frame_size: tuple[int, int], image_size: int,
                    width_scale_px: float, mask_threshold: float, top_k: int = 5,
                    peak_threshold: float = PEAK_THRESHOLD):
@@ -265,7 +262,7 @@ def predict_sample(outputs: dict[str, np.ndarray], frame_size: tuple[int, int], 
     from ogrg_robot.model.preprocess import Letterbox, unletterbox
 
     box = Letterbox.fit(frame_size[0], frame_size[1], image_size)
-    prob = unletterbox(_sigmoid(outputs["mask"]), box)
+    prob = unletterbox(expit(outputs["mask"]), box)
     quality = np.clip(unletterbox(outputs["quality"], box), 0.0, 1.0)
     sin2, cos2 = unletterbox(np.stack([outputs["sin2"], outputs["cos2"]]), box)
     width_px = np.clip(unletterbox(outputs["width"], box), 0.0, None) * width_scale_px / box.scale
