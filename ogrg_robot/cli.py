@@ -156,6 +156,8 @@ def evaluate(
     grasp: str = typer.Option("auto", help="auto, mgn, geometric or rgs."),
     checkpoint: Optional[Path] = typer.Option(None, help="Grounding checkpoint; default: the shipped one."),
     mgn_checkpoint: Optional[Path] = typer.Option(None, help="MGN checkpoint; default: the shipped one."),
+    all_regions: bool = typer.Option(False, "--all-regions",
+                                     help="Keep every region of the model's mask (default: the likeliest one)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the results as JSON."),
 ) -> None:
     """Evaluate on the simulated rig (grasp success per setting, grounding oIoU per kind), or RGS on OCID-VLG."""
@@ -173,6 +175,7 @@ def evaluate(
         if scenes_dir is None:
             raise OgrgError("--protocol grounding needs --scenes DIR (collect one with `ogrg collect`)")
         model = svc.make_grounder("model", None, checkpoint, task)
+        model.one_region = not all_regions
         scores = ev.eval_grounding(model, scenes_dir)
         typer.echo(ev.grounding_table({model.name: scores}))
         if json_out:
@@ -186,8 +189,11 @@ def evaluate(
         from ogrg_robot.motion.kinematics import ArmKinematics
 
         choice = svc.resolve_choice(grounder, grasp, task)
-        return Services(grounder=svc.make_grounder(choice.grounder, rig, checkpoint, choice.task),
-                        predictor=svc.make_predictor(choice.grasp, mgn_checkpoint), kinematics=ArmKinematics())
+        grounding = svc.make_grounder(choice.grounder, rig, checkpoint, choice.task)
+        if all_regions and choice.grounder == "model":
+            grounding.one_region = False
+        return Services(grounder=grounding, predictor=svc.make_predictor(choice.grasp, mgn_checkpoint),
+                        kinematics=ArmKinematics())
 
     report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed)
     typer.echo(f"method: {report.method}")

@@ -11,7 +11,7 @@ from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
 from ogrg_robot.model.backbones import load_tokenizer
 from ogrg_robot.model.checkpoint import save_checkpoint
 from ogrg_robot.model.config import preset_config
-from ogrg_robot.model.inference import MGNGraspPredictor, OGRGGrounder, load_grounder, load_predictor
+from ogrg_robot.model.inference import MGNGraspPredictor, OGRGGrounder, likeliest_region, load_grounder, load_predictor
 from ogrg_robot.model.mgn import build_mgn
 from ogrg_robot.model.ogrg import build_ogrg
 from ogrg_robot.model.preprocess import Letterbox
@@ -84,6 +84,19 @@ def test_grounder_maps_the_mask_back_to_the_frame(task):
         np.testing.assert_allclose(g.maps["width_px"], 25.0 / scale, rtol=1e-5)
     else:
         assert g.maps == {}
+
+
+def test_a_mask_split_over_objects_keeps_the_region_with_the_most_probability():
+    score = np.zeros((H, W), np.float32)
+    score[10:20, 10:20] = 0.9  # small and sure: mass 90
+    score[50:70, 50:70] = 0.6  # larger, less sure: mass 240, the likelier object
+    score[70, 70] = 0.6  # touches the big region diagonally: part of it
+    mask = score >= 0.5
+    kept = likeliest_region(mask, score)
+    assert kept.sum() == 401 and kept[60, 60] and kept[70, 70] and not kept[15, 15]
+    one = np.zeros((H, W), bool)
+    one[5:9, 5:9] = True
+    np.testing.assert_array_equal(likeliest_region(one, one.astype(np.float32)), one)
 
 
 def test_predictor_takes_the_argmax_in_the_mask_with_the_documented_angle():

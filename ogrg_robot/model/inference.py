@@ -1,7 +1,9 @@
 """Adapters from the models to the robot side's protocols (``ogrg_robot.perception``).
 
 ``OGRGGrounder.ground(frame, instruction) -> Grounding``: letterbox the frame, run OGRG,
-threshold the mask probability (config.mask_threshold) and map it back to the frame. An RGS
+threshold the mask probability (config.mask_threshold), keep its connected region with the most
+probability (``one_region``: an instruction names one object, so a mask split over several
+candidates is narrowed to the likeliest) and map it back to the frame. An RGS
 model also fills ``Grounding.maps`` at the frame's size:
     "quality"  Q in [0, 1]
     "angle"    grasp closing direction, radians in (-pi/2, pi/2], counter-clockwise from the
@@ -19,6 +21,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
 from scipy.special import expit  # a sigmoid that does not overflow on large logits
 import torch
 
@@ -40,6 +43,7 @@ class OGRGGrounder:
         # Raises OgrgError for an instruction the model cannot have learned (words outside its
         # training vocabulary): a network always returns some mask, so it must be refused before.
         self.check_instruction = check_instruction
+        self.one_region = True  # False: the thresholded mask as the network gives it (`ogrg eval --all-regions`)
 
     @torch.inference_mode()
     def ground(self, frame: RGBDFrame, instruction: str) -> Grounding:
@@ -63,7 +67,19 @@ class OGRGGrounder:
             maps["angle"] = 0.5 * np.arctan2(sin2, cos2)
             width_in = np.clip(unletterbox(logits["width"], x.box), 0.0, None) * cfg.width_scale_px
             maps["width_px"] = width_in / x.box.scale
-        return Grounding(mask=score >= cfg.mask_threshold, score=score.astype(np.float32), maps=maps)
+        mask = score >= cfg.mask_threshold
+        if self.one_region:
+            mask = likeliest_region(mask, score)
+        return Grounding(mask=mask, score=score.astype(np.float32), maps=maps)
+
+
+def likeliest_region(mask: np.ndarray, score: np.ndarray) -> np.ndarray:
+    """The 8-connected region of ``mask`` holding the most ``score`` (the mask itself if it has one region)."""
+    labels, count = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
+    if count <= 1:
+        return mask
+    mass = ndimage.sum(score, labels, index=np.arange(1, count + 1))
+    return labels == 1 + int(np.argmax(mass))
 
 
 def _depth_at(depth: np.ndarray, u: int, v: int, mask: np.ndarray, radius: int = 7) -> float | None:
