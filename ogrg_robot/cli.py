@@ -177,11 +177,10 @@ def evaluate(
         model = svc.make_grounder("model", None, checkpoint, task)
         model.one_region = not all_regions
         scores = ev.eval_grounding(model, scenes_dir)
-        typer.echo(ev.grounding_table({model.name: scores}))
+        typer.echo(ev.grounding_table({model.name: scores.oiou}))
+        typer.echo("named object picked: " + ", ".join(f"{k} {v:.1f}%" for k, v in scores.named.items()))
         if json_out:
-            import json
-
-            json_out.write_text(json.dumps(scores, indent=2))
+            json_out.write_text(scores.to_json())
         return
 
     def make_services(rig):

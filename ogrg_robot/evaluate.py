@@ -174,25 +174,45 @@ def load_scene_frame(path: Path):
     return frame, data
 
 
-def eval_grounding(grounder, scene_dir: Path, progress: bool = True) -> dict[str, float]:
-    """oIoU (sum of intersections / sum of unions, in %) per instruction kind, and their average."""
+@dataclass
+class GroundingScores:
+    oiou: dict[str, float]  # per kind and "Avg": sum of intersections / sum of unions, in %
+    named: dict[str, float]  # per kind: % of instructions whose mask mostly covers the named object
+
+    def to_json(self) -> str:
+        return json.dumps({"oIoU": self.oiou, "named": self.named}, indent=2)
+
+
+def eval_grounding(grounder, scene_dir: Path, progress: bool = True) -> GroundingScores:
+    """oIoU per instruction kind and their average (the paper's metric), and how often the named object is picked.
+
+    oIoU counts a wrong pick twice (its pixels join the union and the target's are missed), so
+    the named-object rate says how much of a low oIoU is picking the wrong object.
+    """
     from tqdm import tqdm
+
+    from ogrg_robot.loop import predicted_instance
 
     files = sorted(Path(scene_dir).glob("scene_*.npz"))
     if not files:
         raise OgrgError(f"no collected scenes in {scene_dir}: run `ogrg collect --out {scene_dir}` first")
     inter = {k: 0 for k, _ in KIND_COLUMNS}
     union = {k: 0 for k, _ in KIND_COLUMNS}
+    named = {k: [0, 0] for k, _ in KIND_COLUMNS}
     for path in tqdm(files, desc="eval grounding", unit="scene", disable=not progress):
         frame, data = load_scene_frame(path)
         for ins in json.loads(str(data["instructions"])):
             truth = data["segmentation"] == ins["target"]
-            pred = grounder.ground(frame, ins["text"]).mask
+            grounding = grounder.ground(frame, ins["text"])
+            pred = grounding.mask
             inter[ins["kind"]] += int(np.logical_and(truth, pred).sum())
             union[ins["kind"]] += int(np.logical_or(truth, pred).sum())
+            named[ins["kind"]][0] += predicted_instance(grounding, data["segmentation"]) == ins["target"]
+            named[ins["kind"]][1] += 1
     scores = {label: 100.0 * inter[k] / union[k] for k, label in KIND_COLUMNS if union[k] > 0}
     scores["Avg"] = float(np.mean(list(scores.values()))) if scores else 0.0
-    return scores
+    rates = {label: 100.0 * named[k][0] / named[k][1] for k, label in KIND_COLUMNS if named[k][1] > 0}
+    return GroundingScores(scores, rates)
 
 
 def grounding_table(rows: dict[str, dict[str, float]]) -> str:

@@ -106,10 +106,12 @@ class _GroundTruthGrounder:
 @pytest.mark.parametrize("mode, expected", [("truth", 100.0), ("empty", 0.0), ("doubled", 50.0)])
 def test_grounding_oiou_has_known_values(collected, mode, expected):
     scores = eval_grounding(_GroundTruthGrounder(collected, mode), collected, progress=False)
-    assert scores["Avg"] == pytest.approx(expected)
+    assert scores.oiou["Avg"] == pytest.approx(expected)
     for kind in ("Abs", "Rel", "Attr-cls", "Attr-base"):
-        if kind in scores:
-            assert scores[kind] == pytest.approx(expected)
+        if kind in scores.oiou:
+            assert scores.oiou[kind] == pytest.approx(expected)
+            # the doubled masks add background pixels only, so they still mostly cover the named object
+            assert scores.named[kind] == (0.0 if mode == "empty" else 100.0)
 
 
 def test_grasp_report_rates():
