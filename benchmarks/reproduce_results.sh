@@ -10,11 +10,14 @@ export HF_HUB_OFFLINE=1
 # 1. Data (every scene is a pure function of its seed and index).
 #    train:         1200 random scenes, 4 instructions and 3 executed grasp attempts each (grounding stage 1, MGN)
 #    train-spatial: 5000 scenes, half laid out as the grasp protocol (three identical instances), 8 instructions
-#                   each, spatial ones mostly naming a repeated object (grounding stage 2)
+#                   each, spatial ones mostly naming a repeated object (grounding stages 2-3)
+#    train-spatial-2: 5000 more drawn the same way with another seed (stage 4, with train-spatial)
 #    train-grasps:  700 scenes, half protocol-style, 4 executed grasp attempts each (MGN)
 #    test-spatial:  300 held-out scenes drawn like train-spatial (grounding table); test: 150 random ones
 $OGRG collect --out runs/data/train --scenes 1200 --seed 0 --grasps-per-scene 3 --repeated-target-share 0 --workers 2
 $OGRG collect --out runs/data/train-spatial --scenes 5000 --seed 2 --grasps-per-scene 0 --protocol-share 0.5 \
+  --instructions-per-kind 2 --workers 2
+$OGRG collect --out runs/data/train-spatial-2 --scenes 5000 --seed 5 --grasps-per-scene 0 --protocol-share 0.5 \
   --instructions-per-kind 2 --workers 2
 $OGRG collect --out runs/data/train-grasps --scenes 700 --seed 3 --grasps-per-scene 4 --protocol-share 0.5 --workers 2
 $OGRG collect --out runs/data/test-spatial --scenes 300 --seed 4 --grasps-per-scene 0 --protocol-share 0.5
@@ -23,8 +26,10 @@ $OGRG collect --out runs/data/test --scenes 150 --seed 1 --grasps-per-scene 0
 # 2. Grounding: the shipped model and the no-depth ablation with the same budget, side by side at one
 #    thread each. Stage 1: 3000 steps on `train`; stage 2: resumed to 9000 on `train-spatial` (both without
 #    position features, the `-nopos` ablation); stage 3: the `tiny` model (position features, zero-initialised)
-#    started from stage 2 and trained 4500 steps at 5e-4 on `train-spatial`. The shipped runs went
-#    800 -> 3000 -> 3030 -> 9000 and 2000 -> 4500 steps; each resume re-draws the polynomial decay for the new total.
+#    started from stage 2 and trained 4500 steps at 5e-4 on `train-spatial`; stage 4: resumed to 17500 steps on
+#    both spatial sets (10000 scenes). The shipped runs went 800 -> 3000 -> 3030 -> 9000, 2000 -> 4500 and
+#    4610 -> 17500 steps (the last restarted from its 4500-step checkpoint, so train_log.jsonl lists steps 4510-4610
+#    twice); each resume re-draws the polynomial decay for the new total.
 for depth in "" "-nodepth"; do
   (
     $OGRG train --task rga --data runs/data/train --preset tiny$depth-nopos --out runs/train/tiny$depth-rga \
@@ -36,6 +41,9 @@ for depth in "" "-nodepth"; do
     $OGRG train --task rga --data runs/data/train-spatial --preset tiny$depth --out runs/train/tiny$depth-pos-rga \
       --init runs/export/tiny$depth-rga.safetensors --steps 4500 --batch-size 8 --lr 5e-4 --image-size 160 \
       --threads 1 --freeze-text --export runs/export/tiny$depth-pos-rga.safetensors
+    $OGRG train --task rga --data runs/data/train-spatial --data runs/data/train-spatial-2 --preset tiny$depth \
+      --out runs/train/tiny$depth-pos-rga --resume --steps 17500 --batch-size 8 --lr 5e-4 --image-size 160 \
+      --threads 1 --freeze-text --export runs/export/tiny$depth-pos-rga-17k.safetensors
   ) &
 done
 wait
@@ -55,23 +63,28 @@ $OGRG rgs eval --checkpoint runs/train/tiny-rgs/ogrg-rgs.safetensors --data runs
   --name "tiny, fine-tuned from RGA (simulated fixture)" --json runs/eval-rgs-tiny.json
 
 # 5. Ship: copy the checkpoints into the package (what `ogrg trial` loads by default).
-cp runs/export/tiny-pos-rga.safetensors ogrg_robot/weights/ogrg-tiny-rga.safetensors
-cp runs/export/tiny-pos-rga.json ogrg_robot/weights/ogrg-tiny-rga.json
+cp runs/export/tiny-pos-rga-17k.safetensors ogrg_robot/weights/ogrg-tiny-rga.safetensors
+cp runs/export/tiny-pos-rga-17k.json ogrg_robot/weights/ogrg-tiny-rga.json
 cp runs/export/tiny-mgn.safetensors ogrg_robot/weights/mgn-tiny.safetensors
 cp runs/export/tiny-mgn.json ogrg_robot/weights/mgn-tiny.json
 cp runs/train/tiny-rgs/ogrg-rgs.safetensors ogrg_robot/weights/ogrg-tiny-rgs.safetensors
 cp runs/train/tiny-rgs/ogrg-rgs.json ogrg_robot/weights/ogrg-tiny-rgs.json
 
 # 6. Evaluation: grounding oIoU per instruction kind, and grasp success on the paper's protocol.
-# the shipped model and its ablation, then the same without position features (stage 2) and stage 1
-for run in tiny-pos-rga tiny-nodepth-pos-rga tiny-rga tiny-nodepth-rga tiny-rga-3k tiny-nodepth-rga-3k; do
+# the shipped model and its ablation (likeliest mask region, the default, and every region), then the earlier
+# stages with every region (as they were measured when they shipped): stage 3, and stage 2 (no position features)
+for run in tiny-pos-rga-17k tiny-nodepth-pos-rga-17k; do
   $OGRG eval --protocol grounding --scenes runs/data/test-spatial --checkpoint runs/export/$run.safetensors \
     --json runs/eval-grounding-$run.json
+done
+for run in tiny-pos-rga-17k tiny-pos-rga tiny-nodepth-pos-rga tiny-rga tiny-nodepth-rga; do
+  $OGRG eval --protocol grounding --scenes runs/data/test-spatial --checkpoint runs/export/$run.safetensors \
+    --all-regions --json runs/eval-grounding-$run-all.json
 done
 $OGRG eval --protocol paper --cases 1600 --grounder model --grasp mgn --json runs/eval-paper-tiny.json
 CASES=${CASES:-300}
 $OGRG eval --protocol paper --cases "$CASES" --grounder model --grasp mgn \
-  --checkpoint runs/export/tiny-nodepth-pos-rga.safetensors --json runs/eval-paper-tiny-nodepth.json
+  --checkpoint runs/export/tiny-nodepth-pos-rga-17k.safetensors --json runs/eval-paper-tiny-nodepth.json
 $OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp mgn --json runs/eval-paper-oracle-mgn.json
 $OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp geometric --json runs/eval-paper-oracle-geometric.json
 $OGRG eval --protocol mixed --cases 100 --grounder oracle --grasp geometric --json runs/eval-oracle-mixed.json

@@ -192,7 +192,7 @@ def export_run(run_dir: Path, out: Path) -> tuple[str, int]:
     folder = checkpoint_dir(run_dir)
     if not (folder / STATE_JSON).is_file():
         raise OgrgError(f"no training checkpoint in {run_dir}: pass the --out folder of an `ogrg train` run "
-                        "that has written one (every 500 steps)")
+                        "that has written one (`ogrg train` writes one every 200 steps)")
     state = json.loads((folder / STATE_JSON).read_text())
     if not state.get("model_config"):
         raise OgrgError(f"the checkpoint in {run_dir} does not record its model's config; it cannot be exported")
