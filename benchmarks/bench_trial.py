@@ -34,9 +34,9 @@ def main() -> None:
 
     rig = open_rig(sim_config())
     world = rig.extras["world"]
-    g_name, p_name = svc.resolve_choice(args.grounder, args.grasp, "rga")
-    services = Services(grounder=svc.make_grounder(g_name, rig), predictor=svc.make_predictor(p_name),
-                        kinematics=ArmKinematics())
+    choice = svc.resolve_choice(args.grounder, args.grasp, "rga")
+    services = Services(grounder=svc.make_grounder(choice.grounder, rig, task=choice.task),
+                        predictor=svc.make_predictor(choice.grasp), kinematics=ArmKinematics())
     phases: dict[str, list[float]] = {}
     to_plan: list[float] = []
     successes = 0

@@ -41,7 +41,7 @@ def trial(
     scene: str = typer.Option("demo", help="Simulated rig only: 'demo' (mustard bottles and a sponge) or 'random'."),
     seed: int = typer.Option(0, help="Simulated rig only: scene seed."),
     task: str = typer.Option("rga", help="rga (mask, then the MGN) or rgs (grasp from the Q/Theta/P maps)."),
-    grounder: str = typer.Option("auto", help="auto (real rigs: the shipped model; simulated: the oracle), model, oracle."),
+    grounder: str = typer.Option("auto", help="auto (the shipped model), model, or oracle (simulated rig only: its ground truth)."),
     grasp: str = typer.Option("auto", help="auto, mgn, geometric or rgs."),
     checkpoint: Optional[Path] = typer.Option(None, help="Grounding checkpoint (.safetensors); default: the shipped one."),
     mgn_checkpoint: Optional[Path] = typer.Option(None, help="MGN checkpoint; default: the shipped one."),

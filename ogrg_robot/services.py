@@ -35,10 +35,10 @@ def file_hash(path: Path | None) -> str:
     return digest.hexdigest()[:12]
 
 
-# On the simulated rig "auto" means the oracle grounder for now: the shipped tiny model reaches
-# 78 average oIoU and still picks the wrong bottle in the demo scene (README), so it cannot be the
-# default of the README's first command yet. Real rigs have no oracle.
-SIM_PREFERS_MODEL = False
+# On the simulated rig "auto" means the shipped model too (it grounds and grasps the README's demo
+# bottle; tests/test_shipped_model.py), so the first command a user runs exercises the network.
+# False makes "auto" the oracle there, the upper bound. Real rigs have no oracle.
+SIM_PREFERS_MODEL = True
 
 
 class Choice(NamedTuple):

@@ -23,9 +23,9 @@ def test_help_lists_the_commands(tmp_path):
 
 
 def test_readme_trial_grasps_the_right_bottle_and_is_recorded(tmp_path):
-    proc = run("trial", "--instruction", "pass the mustard bottle below the sponge", "--grounder", "oracle",
-               data_dir=tmp_path)
+    proc = run("trial", "--instruction", "pass the mustard bottle below the sponge", data_dir=tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "method: ogrg+mgn" in proc.stdout  # the shipped model is the simulated rig's default
     assert "right object; grasped" in proc.stdout
     assert "pybullet build time" not in proc.stdout
     (recording,) = (tmp_path / "recordings").glob("*.rrd")

@@ -34,8 +34,8 @@ def test_rgs_trial_takes_its_grasp_from_the_shipped_rgs_maps_on_the_simulated_ri
         rig.close()
 
 
-@pytest.mark.parametrize("instruction", ["pass the sponge", "pick up the green sponge"])
-def test_shipped_model_grounds_and_grasps_the_sponge_in_the_demo_scene(instruction):
+@pytest.mark.parametrize("instruction", ["pass the sponge", "pick up the green sponge", scenes.DEMO_INSTRUCTION])
+def test_shipped_model_grounds_and_grasps_the_named_object_in_the_demo_scene(instruction):
     rig = open_rig(sim_config(), scene=scenes.demo_scene())
     try:
         svc = Services(grounder=services.make_grounder("model", rig), predictor=services.make_predictor("mgn"),
@@ -54,3 +54,9 @@ def test_the_rgs_grasp_comes_from_an_rgs_model_never_from_the_oracle():
     assert services.resolve_choice("auto", "auto", "rgs") == ("model", "rgs", "rgs")
     with pytest.raises(OgrgError, match="use --grounder model"):
         services.resolve_choice("oracle", "auto", "rgs")
+
+
+def test_auto_is_the_shipped_model_on_the_simulated_rig_and_the_oracle_only_when_asked():
+    assert services.resolve_choice("auto", "auto", "rga") == ("model", "mgn", "rga")
+    assert services.resolve_choice("auto", "auto", "rga", simulated=False) == ("model", "mgn", "rga")
+    assert services.resolve_choice("oracle", "auto", "rga") == ("oracle", "geometric", "rga")
