@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the README's results tables and the shipped `tiny` checkpoints on a CPU machine.
 # Every step resumes where it stopped (collect skips written scenes; train --resume continues).
-# Takes about 3 hours on 2 idle cores; outputs go under runs/ (git-ignored).
+# Takes about 5 hours on 2 idle cores (stage 4 of the grounding alone is 1.8); outputs go under runs/ (git-ignored).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OGRG=${OGRG:-.venv/bin/ogrg}

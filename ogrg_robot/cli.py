@@ -188,10 +188,10 @@ def evaluate(
         from ogrg_robot.motion.kinematics import ArmKinematics
 
         choice = svc.resolve_choice(grounder, grasp, task)
-        grounding = svc.make_grounder(choice.grounder, rig, checkpoint, choice.task)
+        ground = svc.make_grounder(choice.grounder, rig, checkpoint, choice.task)
         if all_regions and choice.grounder == "model":
-            grounding.one_region = False
-        return Services(grounder=grounding, predictor=svc.make_predictor(choice.grasp, mgn_checkpoint),
+            ground.one_region = False
+        return Services(grounder=ground, predictor=svc.make_predictor(choice.grasp, mgn_checkpoint),
                         kinematics=ArmKinematics())
 
     report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed)

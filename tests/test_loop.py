@@ -117,6 +117,16 @@ class _InterruptingArm:
 
 
 def test_sigint_mid_motion_marks_the_trial_aborted_and_keeps_the_recording(demo_rig, tmp_path):
+    # Python turns SIGINT into KeyboardInterrupt only if SIGINT was not ignored when it started,
+    # and a shell starts background jobs with it ignored (`.ci/run &`): install that handler here.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _interrupt_mid_motion(demo_rig, tmp_path)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _interrupt_mid_motion(demo_rig, tmp_path):
     services = services_for(demo_rig, tmp_path)
     demo_rig.arm = _InterruptingArm(demo_rig.arm)
     with pytest.raises(KeyboardInterrupt):
