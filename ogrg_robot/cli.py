@@ -174,8 +174,7 @@ def evaluate(
     if protocol == "grounding":
         if scenes_dir is None:
             raise OgrgError("--protocol grounding needs --scenes DIR (collect one with `ogrg collect`)")
-        model = svc.make_grounder("model", None, checkpoint, task)
-        model.one_region = not all_regions
+        model = svc.make_grounder("model", None, checkpoint, task, one_region=not all_regions)
         scores = ev.eval_grounding(model, scenes_dir)
         typer.echo(ev.grounding_table({model.name: scores.oiou}))
         typer.echo("named object picked: " + ", ".join(f"{k} {v:.1f}%" for k, v in scores.named.items()))
@@ -188,11 +187,9 @@ def evaluate(
         from ogrg_robot.motion.kinematics import ArmKinematics
 
         choice = svc.resolve_choice(grounder, grasp, task)
-        ground = svc.make_grounder(choice.grounder, rig, checkpoint, choice.task)
-        if all_regions and choice.grounder == "model":
-            ground.one_region = False
-        return Services(grounder=ground, predictor=svc.make_predictor(choice.grasp, mgn_checkpoint),
-                        kinematics=ArmKinematics())
+        return Services(grounder=svc.make_grounder(choice.grounder, rig, checkpoint, choice.task,
+                                                   one_region=not all_regions),
+                        predictor=svc.make_predictor(choice.grasp, mgn_checkpoint), kinematics=ArmKinematics())
 
     report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed)
     typer.echo(f"method: {report.method}")

@@ -59,16 +59,20 @@ class GraspReport:
 
     def to_json(self) -> str:
         return json.dumps({"protocol": self.protocol, "method": self.method, "settings": self.rates(),
-                           "overall_grasp_success": self.overall()}, indent=2)
+                           "overall_grasp_success": self.overall(), "overall_grounding": self.overall_grounding()},
+                          indent=2)
 
     def overall(self) -> float:
         return 100.0 * float(np.mean([r.grasp_success for r in self.results])) if self.results else 0.0
+
+    def overall_grounding(self) -> float:
+        return 100.0 * float(np.mean([bool(r.grounding_correct) for r in self.results])) if self.results else 0.0
 
     def table(self) -> str:
         lines = [f"{'setting':<22}{'n':>6}{'grounding %':>14}{'grasp success %':>18}"]
         for setting, row in self.rates().items():
             lines.append(f"{setting:<22}{row['n']:>6}{row['grounding']:>14.2f}{row['grasp_success']:>18.2f}")
-        lines.append(f"{'all':<22}{len(self.results):>6}{'':>14}{self.overall():>18.2f}")
+        lines.append(f"{'all':<22}{len(self.results):>6}{self.overall_grounding():>14.2f}{self.overall():>18.2f}")
         return "\n".join(lines)
 
 

@@ -66,7 +66,12 @@ def resolve_choice(grounder: str, grasp: str, task: str, simulated: bool = True)
     return Choice(grounder, grasp, task)
 
 
-def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, task: str = "rga"):
+def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, task: str = "rga",
+                  one_region: bool = True):
+    """The oracle, or the network from ``checkpoint`` (default: the shipped one for ``task``).
+
+    ``one_region``: the network keeps only its mask's likeliest connected region (OGRGGrounder).
+    """
     if name == "oracle":
         if rig is None or rig.truth is None:
             raise OgrgError("the oracle grounder needs simulated ground truth: use --rig sim or --grounder model")
@@ -80,6 +85,7 @@ def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, ta
     from ogrg_robot.model.inference import load_grounder
 
     grounder = load_grounder(path)
+    grounder.one_region = one_region
     if task == "rga" or checkpoint is None:
         # RGA models (and the shipped RGS one) learn from `ogrg collect` scenes: the simulated
         # catalog's words are all they know, so anything else is refused by name, as the oracle does.

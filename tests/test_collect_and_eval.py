@@ -124,6 +124,7 @@ def test_grasp_report_rates():
     assert rates["unseen/7-obj/rel"]["grounding"] == pytest.approx(0.0)
     assert report.overall() == pytest.approx(50.0)
     assert json.loads(report.to_json())["overall_grasp_success"] == pytest.approx(50.0)
+    assert json.loads(report.to_json())["overall_grounding"] == pytest.approx(100.0 * 4 / 6)
 
 
 def test_a_few_training_steps_lower_the_grounding_and_mgn_losses(collected, tmp_path):
