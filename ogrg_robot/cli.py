@@ -110,6 +110,7 @@ def train(
     export: Optional[Path] = typer.Option(None, help="Also write the final model as a checkpoint file."),
     freeze_text: bool = typer.Option(False, "--freeze-text", help="rga: keep the pretrained BERT fixed."),
     init: Optional[Path] = typer.Option(None, "--init", help="rga: start from the tensors of this checkpoint that fit."),
+    reference_loss: float = typer.Option(0.0, help="rga: weight of an auxiliary loss grounding Rel instructions' reference object (0: off, as the paper)."),
 ) -> None:
     """Train OGRG-RGA, the MGN, or OGRG-RGS; runs under torchrun for several processes (DDP)."""
     if task == "rgs":
@@ -136,7 +137,7 @@ def train(
                       resume=resume, checkpoint_every=200, max_grad_norm=1.0)
     if task == "rga":
         result = train_grounding(data, preset, cfg, export=export, image_size=image_size, freeze_text=freeze_text,
-                                 init=init)
+                                 init=init, reference_weight=reference_loss)
     else:
         result = train_mgn(data, preset, cfg, export=export)
     typer.echo(f"trained {result.step} steps in {result.seconds:.0f} s; final loss {result.final_loss}")
@@ -158,6 +159,8 @@ def evaluate(
     mgn_checkpoint: Optional[Path] = typer.Option(None, help="MGN checkpoint; default: the shipped one."),
     all_regions: bool = typer.Option(False, "--all-regions",
                                      help="Keep every region of the model's mask (default: the likeliest one)."),
+    mirror: bool = typer.Option(True, "--mirror/--no-mirror",
+                                help="Average the model's mask with its mask for the mirrored image and instruction."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the results as JSON."),
 ) -> None:
     """Evaluate on the simulated rig (grasp success per setting, grounding oIoU per kind), or RGS on OCID-VLG."""
@@ -174,7 +177,8 @@ def evaluate(
     if protocol == "grounding":
         if scenes_dir is None:
             raise OgrgError("--protocol grounding needs --scenes DIR (collect one with `ogrg collect`)")
-        model = svc.make_grounder("model", None, checkpoint, task, one_region=not all_regions)
+        model = svc.make_grounder("model", None, checkpoint, task, one_region=not all_regions,
+                                 mirror=mirror)
         scores = ev.eval_grounding(model, scenes_dir)
         typer.echo(ev.grounding_table({model.name: scores.oiou}))
         typer.echo("named object picked: " + ", ".join(f"{k} {v:.1f}%" for k, v in scores.named.items()))
@@ -188,7 +192,7 @@ def evaluate(
 
         choice = svc.resolve_choice(grounder, grasp, task)
         return Services(grounder=svc.make_grounder(choice.grounder, rig, checkpoint, choice.task,
-                                                   one_region=not all_regions),
+                                                   one_region=not all_regions, mirror=mirror),
                         predictor=svc.make_predictor(choice.grasp, mgn_checkpoint), kinematics=ArmKinematics())
 
     report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed)

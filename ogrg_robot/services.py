@@ -67,10 +67,11 @@ def resolve_choice(grounder: str, grasp: str, task: str, simulated: bool = True)
 
 
 def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, task: str = "rga",
-                  one_region: bool = True):
+                  one_region: bool = True, mirror: bool = True):
     """The oracle, or the network from ``checkpoint`` (default: the shipped one for ``task``).
 
-    ``one_region``: the network keeps only its mask's likeliest connected region (OGRGGrounder).
+    ``one_region``: the network keeps only its mask's likeliest connected region (OGRGGrounder);
+    ``mirror``: it averages its mask with the mirrored image's (OGRGGrounder.mirror).
     """
     if name == "oracle":
         if rig is None or rig.truth is None:
@@ -86,6 +87,7 @@ def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, ta
 
     grounder = load_grounder(path)
     grounder.one_region = one_region
+    grounder.mirror = mirror
     if task == "rga" or checkpoint is None:
         # RGA models (and the shipped RGS one) learn from `ogrg collect` scenes: the simulated
         # catalog's words are all they know, so anything else is refused by name, as the oracle does.

@@ -184,3 +184,39 @@ def test_a_protocol_case_with_three_big_boxes_draws_distractors_that_fit():
     case = paper_case(986, seed=1000)
     names = [p.name for p in case.spec.objects]
     assert case.setting == "seen/7-obj/rel" and len(names) == 7 and names.count("tissue_box") == 3
+
+
+def test_the_reference_loss_trains_a_reference_output_that_inference_ignores(collected, tmp_path):
+    import torch
+
+    from ogrg_robot.model.backbones import load_tokenizer
+    from ogrg_robot.model.checkpoint import read_checkpoint
+    from ogrg_robot.model.config import preset_config
+    from ogrg_robot.model.inference import load_grounder
+    from ogrg_robot.train.engine import TrainConfig
+    from ogrg_robot.train.rga import GroundingDataset, train_grounding
+
+    config = preset_config("tiny", "rga", image_size=96)
+    data = GroundingDataset(collected, config, load_tokenizer(config.text))
+    rel = [i for i, (_, ins) in enumerate(data.items) if ins["kind"] == "rel"]
+    assert rel
+    for i in range(len(data)):
+        s, ins = data.items[i]
+        item = data[i]
+        seg = data.cache.frames[s].segmentation
+        assert bool(item["has_reference"]) == (ins["kind"] == "rel")
+        expected = seg == ins["reference"] if ins["kind"] == "rel" else np.zeros_like(seg, bool)
+        np.testing.assert_array_equal(item["reference"][0].numpy() > 0, expected)
+
+    torch.manual_seed(0)
+    cfg = TrainConfig(out_dir=tmp_path / "r", steps=12, lr=3e-4, batch_size=4, progress=False,
+                      checkpoint_every=None, log_interval=1)
+    result = train_grounding(collected, "tiny", cfg, image_size=96, export=tmp_path / "r.safetensors",
+                             reference_weight=0.5)
+    first, last = np.mean([l for _, l in result.losses[:3]]), np.mean([l for _, l in result.losses[-3:]])
+    assert last < first, result.losses
+    assert read_checkpoint(tmp_path / "r.safetensors")[0].reference_head
+    grounder = load_grounder(tmp_path / "r.safetensors")
+    assert grounder.model.reference is not None and torch.count_nonzero(grounder.model.reference.weight) > 0
+    frame, _ = load_scene_frame(scene_path(collected, 0))
+    assert grounder.ground(frame, "pick up the red cup").mask.shape == frame.depth.shape

@@ -142,3 +142,40 @@ def test_checkpoint_loads_into_working_adapters(tmp_path):
     assert mask[int(grasp.v), int(grasp.u)]
     assert (grasp.angle / math.radians(30)) == pytest.approx(round(grasp.angle / math.radians(30)))
     assert 0.0 <= grasp.quality <= 1.0 and grasp.depth == pytest.approx(0.72)
+
+
+def test_mirrored_instruction_swaps_only_the_words_left_and_right():
+    from ogrg_robot.model.inference import mirrored_instruction
+
+    assert mirrored_instruction("the bright cup left of the sponge") == "the bright cup right of the sponge"
+    assert mirrored_instruction("pass the leftmost apple") == "pass the rightmost apple"
+    assert mirrored_instruction("the X to the upper right of the Y") == "the X to the upper left of the Y"
+    assert mirrored_instruction("the bottom center dice") == "the bottom center dice"
+
+
+class SideFromText(nn.Module):
+    """A stand-in OGRG that masks the image half its instruction names ("left" or "right")."""
+
+    def __init__(self, tokenizer):
+        super().__init__()
+        self.left = tokenizer.convert_tokens_to_ids("left")
+
+    def forward(self, image, depth, ids, attn):
+        s = image.shape[-1]
+        out = torch.full((image.shape[0], 1, s, s), -10.0)
+        for b in range(image.shape[0]):
+            side = slice(0, s // 2) if bool((ids[b] == self.left).any()) else slice(s // 2, s)
+            out[b, :, :, side] = 10.0
+        return {"mask": out}
+
+
+def test_mirror_averaging_grounds_the_mirrored_pass_with_the_mirrored_words():
+    """Both passes must agree on "the left one": wrong text or a missing flip back would average to 0.5 everywhere."""
+    config = preset_config("tiny", "rga", image_size=64)
+    tokenizer = load_tokenizer(config.text)
+    grounder = OGRGGrounder(SideFromText(tokenizer), tokenizer, config)
+    assert grounder.mirror
+    g = grounder.ground(_frame(), "the left one")
+    np.testing.assert_allclose(g.score[:, : W // 2 - 2], 1.0, atol=1e-3)
+    np.testing.assert_allclose(g.score[:, W // 2 + 2 :], 0.0, atol=1e-3)
+    assert g.mask[:, : W // 2 - 2].all() and not g.mask[:, W // 2 + 2 :].any()

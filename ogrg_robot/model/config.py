@@ -124,6 +124,10 @@ class OGRGConfig:
     # linear map) added after the patch embedding, as Swin's optional absolute position embedding does.
     # Swin's own position terms are relative, so "the leftmost" or "the bottom center" has little to go on.
     position_features: bool = False
+    # Not in the paper: RGA training can also ground the reference object of a Rel instruction ("the cup
+    # left of the *sponge*") from the head's last features through its own 1x1 conv, an auxiliary loss that
+    # says which object the relation is measured from. Inference ignores that output.
+    reference_head: bool = False
 
     # --- serialisation -------------------------------------------------------------------
     def to_dict(self) -> dict:

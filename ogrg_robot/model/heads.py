@@ -32,11 +32,18 @@ class FCNHead(nn.Module):
         self.conv1 = conv_bn_relu(h2 + c1, h1)
         self.predict = nn.Conv2d(h1, out_channels, 1)
 
-    def forward(self, feats: list[torch.Tensor], out_size: tuple[int, int]) -> torch.Tensor:
+    def decode(self, feats: list[torch.Tensor]) -> torch.Tensor:
+        """Y1: the decoded features at stride 4, before the 1x1 prediction."""
         v = [norm(f).permute(0, 3, 1, 2) for norm, f in zip(self.norms, feats)]  # NCHW
         y = v[3]
         for conv, skip in ((self.conv3, v[2]), (self.conv2, v[1]), (self.conv1, v[0])):
             y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False)
             y = conv(torch.cat([y, skip], dim=1))
-        out = self.predict(y)
-        return F.interpolate(out, size=out_size, mode="bilinear", align_corners=False)
+        return y
+
+    def forward(self, feats: list[torch.Tensor], out_size: tuple[int, int]) -> torch.Tensor:
+        return upsample(self.predict(self.decode(feats)), out_size)
+
+
+def upsample(maps: torch.Tensor, out_size: tuple[int, int]) -> torch.Tensor:
+    return F.interpolate(maps, size=out_size, mode="bilinear", align_corners=False)

@@ -35,7 +35,7 @@ from ogrg_robot.errors import OgrgError
 from ogrg_robot.model.aligner import BiAligner
 from ogrg_robot.model.backbones import DepthBranch, TextEncoder, build_swin
 from ogrg_robot.model.config import OGRGConfig, Task, resolve_config
-from ogrg_robot.model.heads import FCNHead
+from ogrg_robot.model.heads import FCNHead, upsample
 
 RGS_OUTPUTS = ("mask", "quality", "sin2", "cos2", "width")
 RGA_OUTPUTS = ("mask",)
@@ -90,6 +90,12 @@ class OGRG(nn.Module):
             self.bypass_v = nn.ModuleList(PatchMerging(dims[i], dims[i + 1]) for i in range(3))
         self.outputs = RGS_OUTPUTS if cfg.task == "rgs" else RGA_OUTPUTS
         self.head = FCNHead(dims, cfg.head_channels, len(self.outputs))
+        self.reference = None
+        if cfg.reference_head:
+            self.reference = nn.Conv2d(cfg.head_channels[-1], 1, 1)
+            # Zero weights (no gradient into the shared head at first) and a bias that predicts no object.
+            nn.init.zeros_(self.reference.weight)
+            nn.init.constant_(self.reference.bias, -4.0)
         self.position = None
         if cfg.position_features:
             self.position = nn.Linear(2 + 4 * len(POSITION_FREQUENCIES), dims[0])
@@ -158,8 +164,12 @@ class OGRG(nn.Module):
     ) -> dict[str, torch.Tensor]:
         feats = self.features(image, depth, input_ids, attention_mask)
         head_in = feats.visual if self.config.task == "rgs" else feats.visual_back
-        out = self.head(head_in, image.shape[-2:])
-        return {name: out[:, i : i + 1] for i, name in enumerate(self.outputs)}
+        y = self.head.decode(head_in)
+        out = upsample(self.head.predict(y), image.shape[-2:])
+        maps = {name: out[:, i : i + 1] for i, name in enumerate(self.outputs)}
+        if self.reference is not None and self.training:  # only the auxiliary loss reads it
+            maps["reference"] = upsample(self.reference(y), image.shape[-2:])
+        return maps
 
     # ------------------------------------------------------------------------------------
     def parts(self) -> dict[str, list[nn.Module]]:
@@ -169,7 +179,7 @@ class OGRG(nn.Module):
             "language": [self.text],
             "depth": [self.depth] if self.depth is not None else [],
             "aligners": [self.aligners] + ([self.bypass_v] if self.bypass_v is not None else []),
-            "head": [self.head],
+            "head": [self.head] + ([self.reference] if self.reference is not None else []),
         }
 
 

@@ -73,8 +73,12 @@ class GroundingDataset(Dataset):
         s, ins = self.items[i]
         frame = self.cache.frames[s]
         mask = torch.from_numpy((frame.segmentation == ins["target"]).astype(np.float32))[None]
+        # The reference object of a Rel instruction, for the auxiliary loss (all zeros, and not counted, otherwise).
+        ref = ins.get("reference")
+        reference = torch.from_numpy((frame.segmentation == (-2 if ref is None else ref)).astype(np.float32))[None]
         return {"image": frame.image, "depth": frame.depth, "input_ids": self.input_ids[i],
-                "attention_mask": self.attention_mask[i], "mask": mask}
+                "attention_mask": self.attention_mask[i], "mask": mask, "reference": reference,
+                "has_reference": torch.tensor(ref is not None)}
 
 
 class GraspDataset(Dataset):
@@ -107,13 +111,18 @@ class GraspDataset(Dataset):
                 "v": torch.tensor(v), "rotation": torch.tensor(k), "label": torch.tensor(label)}
 
 
-def grounding_loss(use_depth: bool):
+def grounding_loss(use_depth: bool, reference_weight: float = 0.0):
+    """RGA's loss on the target mask, plus ``reference_weight`` x the same loss on Rel instructions' reference."""
     from ogrg_robot.model.losses import rga_loss
 
     def loss_fn(model, batch):
         out = model(batch["image"], batch["depth"] if use_depth else None, batch["input_ids"],
                     batch["attention_mask"])
-        return rga_loss(out, batch["mask"])[0]
+        loss = rga_loss(out, batch["mask"])[0]
+        rel = batch["has_reference"]
+        if reference_weight > 0 and bool(rel.any()):
+            loss = loss + reference_weight * rga_loss({"mask": out["reference"][rel]}, batch["reference"][rel])[0]
+        return loss
 
     return loss_fn
 
@@ -126,27 +135,30 @@ def mgn_loss_fn(model, batch):
     return mgn_loss(logits, batch["u"], batch["v"], torch.zeros_like(batch["rotation"]), batch["label"])
 
 
-def _config(preset: str, image_size: int | None) -> OGRGConfig:
+def _config(preset: str, image_size: int | None, reference_head: bool = False) -> OGRGConfig:
     import dataclasses
 
     from ogrg_robot.model.config import resolve_config
 
     config = resolve_config(preset, "rga")
-    return dataclasses.replace(config, image_size=image_size) if image_size else config
+    if image_size:
+        config = dataclasses.replace(config, image_size=image_size)
+    return dataclasses.replace(config, reference_head=True) if reference_head else config
 
 
 def train_grounding(scene_dir: Path, preset: str, cfg, export: Path | None = None, image_size: int | None = None,
-                    freeze_text: bool = False, init: Path | None = None):
+                    freeze_text: bool = False, init: Path | None = None, reference_weight: float = 0.0):
     """Train OGRG-RGA on collected scenes; ``export`` writes the final model as a checkpoint file.
 
     ``init``: start from the tensors of this checkpoint that fit (the rest as a fresh model has them).
+    ``reference_weight`` > 0 adds the auxiliary loss on Rel instructions' reference object (and its output).
     """
     from ogrg_robot.model.backbones import load_tokenizer
     from ogrg_robot.model.checkpoint import load_fitting, save_checkpoint
     from ogrg_robot.model.ogrg import OGRG
     from ogrg_robot.train.engine import dist_info, train
 
-    config = _config(preset, image_size)
+    config = _config(preset, image_size, reference_head=reference_weight > 0)
     model = OGRG(config, load_pretrained=not cfg.resume)
     if init is not None and not cfg.resume:
         load_fitting(model, init)
@@ -155,7 +167,8 @@ def train_grounding(scene_dir: Path, preset: str, cfg, export: Path | None = Non
         # gated updates); a checkpoint then needs no copy of it, which keeps `tiny` under 30 MB.
         model.text.requires_grad_(False)
     dataset = GroundingDataset(scene_dir, config, load_tokenizer(config.text))
-    result = train(model, grounding_loss(config.use_depth), dataset, cfg, model_config=config.to_dict())
+    result = train(model, grounding_loss(config.use_depth, reference_weight), dataset, cfg,
+                   model_config=config.to_dict())
     if export is not None and dist_info().is_main:
         save_checkpoint(export, config, ogrg=model.eval())
     return result
