@@ -161,6 +161,7 @@ def evaluate(
                                      help="Keep every region of the model's mask (default: the likeliest one)."),
     mirror: bool = typer.Option(True, "--mirror/--no-mirror",
                                 help="Average the model's mask with its mask for the mirrored image and instruction."),
+    mask_threshold: Optional[float] = typer.Option(None, help="Mask probability threshold; default: the checkpoint's (0.5)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the results as JSON."),
 ) -> None:
     """Evaluate on the simulated rig (grasp success per setting, grounding oIoU per kind), or RGS on OCID-VLG."""
@@ -178,7 +179,7 @@ def evaluate(
         if scenes_dir is None:
             raise OgrgError("--protocol grounding needs --scenes DIR (collect one with `ogrg collect`)")
         model = svc.make_grounder("model", None, checkpoint, task, one_region=not all_regions,
-                                 mirror=mirror)
+                                 mirror=mirror, mask_threshold=mask_threshold)
         scores = ev.eval_grounding(model, scenes_dir)
         typer.echo(ev.grounding_table({model.name: scores.oiou}))
         typer.echo("named object picked: " + ", ".join(f"{k} {v:.1f}%" for k, v in scores.named.items()))
@@ -192,7 +193,8 @@ def evaluate(
 
         choice = svc.resolve_choice(grounder, grasp, task)
         return Services(grounder=svc.make_grounder(choice.grounder, rig, checkpoint, choice.task,
-                                                   one_region=not all_regions, mirror=mirror),
+                                                   one_region=not all_regions, mirror=mirror,
+                                                   mask_threshold=mask_threshold),
                         predictor=svc.make_predictor(choice.grasp, mgn_checkpoint), kinematics=ArmKinematics())
 
     report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed)
@@ -238,11 +240,13 @@ def model_info(preset: str = typer.Option("tiny", help="Preset name, e.g. tiny, 
 
 @model_app.command("export")
 def model_export(run: Path = typer.Argument(..., help="The --out folder of an `ogrg train --task rga|mgn` run."),
-                 out: Path = typer.Argument(..., help="The checkpoint file to write (.safetensors).")) -> None:
+                 out: Path = typer.Argument(..., help="The checkpoint file to write (.safetensors)."),
+                 mask_threshold: Optional[float] = typer.Option(
+                     None, help="Grounding: the mask threshold to store (default: the run's, 0.5).")) -> None:
     """The run's latest checkpoint as a file `ogrg trial` and `ogrg eval` load, while it still trains."""
     from ogrg_robot.train.rga import export_run
 
-    part, step = export_run(run, out)
+    part, step = export_run(run, out, mask_threshold)
     typer.echo(f"wrote {out} ({'MGN' if part == 'mgn' else 'OGRG grounding model'} at step {step})")
 
 

@@ -159,6 +159,15 @@ def test_a_few_training_steps_lower_the_grounding_and_mgn_losses(collected, tmp_
     exported = load_grounder(tmp_path / "g-run.safetensors").ground(frame, "pick up the red cup")
     np.testing.assert_array_equal(exported.score, load_grounder(tmp_path / "g.safetensors").ground(
         frame, "pick up the red cup").score)
+    # A mask threshold chosen on validation scenes is stored with the exported model; a bad one is refused.
+    from ogrg_robot.errors import OgrgError
+    from ogrg_robot.model.checkpoint import read_checkpoint
+
+    export_run(tmp_path / "g", tmp_path / "g-04.safetensors", mask_threshold=0.4)
+    assert read_checkpoint(tmp_path / "g-04.safetensors")[0].mask_threshold == 0.4
+    assert load_grounder(tmp_path / "g-04.safetensors").config.mask_threshold == 0.4
+    with pytest.raises(OgrgError, match="not a probability"):
+        export_run(tmp_path / "g", tmp_path / "bad.safetensors", mask_threshold=1.5)
     assert export_run(tmp_path / "m", tmp_path / "m-run.safetensors") == ("mgn", 12)
     np.testing.assert_array_equal(load_predictor(tmp_path / "m-run.safetensors").affordances(frame, grounding.mask),
                                   load_predictor(tmp_path / "m.safetensors").affordances(frame, grounding.mask))

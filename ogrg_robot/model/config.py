@@ -292,3 +292,10 @@ def with_weights(cfg: OGRGConfig, visual: str | None = None, text: str | None = 
     if mgn is not None:
         changes["mgn"] = dataclasses.replace(cfg.mgn, weights=mgn)
     return dataclasses.replace(cfg, **changes)
+
+
+def with_mask_threshold(config: OGRGConfig, threshold: float) -> OGRGConfig:
+    """``config`` with another mask probability threshold (an inference setting: the weights still fit)."""
+    if not 0.0 < threshold < 1.0:
+        raise OgrgError(f"--mask-threshold {threshold} is not a probability: give a value between 0 and 1")
+    return dataclasses.replace(config, mask_threshold=threshold)

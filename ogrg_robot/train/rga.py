@@ -8,6 +8,7 @@ mask in training and on the grounder's mask at test time, as in the paper's pipe
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +18,7 @@ import torch
 from torch.utils.data import Dataset
 
 from ogrg_robot.errors import OgrgError
-from ogrg_robot.model.config import OGRGConfig
+from ogrg_robot.model.config import OGRGConfig, with_mask_threshold
 from ogrg_robot.model.preprocess import letterbox_array, prepare_frame, tokenize
 
 
@@ -136,8 +137,6 @@ def mgn_loss_fn(model, batch):
 
 
 def _config(preset: str, image_size: int | None, reference_head: bool = False) -> OGRGConfig:
-    import dataclasses
-
     from ogrg_robot.model.config import resolve_config
 
     config = resolve_config(preset, "rga")
@@ -189,12 +188,15 @@ def train_mgn(scene_dir: Path, preset: str, cfg, export: Path | None = None, ima
     return result
 
 
-def export_run(run_dir: Path, out: Path) -> tuple[str, int]:
+def export_run(run_dir: Path, out: Path, mask_threshold: float | None = None) -> tuple[str, int]:
     """The latest checkpoint of an `ogrg train --task rga|mgn` run as a file `ogrg trial` loads.
 
     Lets a long run be evaluated while it trains (its `--export` is written only at the end).
+    ``mask_threshold``: the grounding model's mask threshold to store (one chosen on validation scenes).
     Returns the part ("ogrg" or "mgn") and the step the checkpoint was taken at.
     """
+    import dataclasses
+
     from safetensors import safe_open
 
     from ogrg_robot.model.checkpoint import save_checkpoint
@@ -210,6 +212,8 @@ def export_run(run_dir: Path, out: Path) -> tuple[str, int]:
     if not state.get("model_config"):
         raise OgrgError(f"the checkpoint in {run_dir} does not record its model's config; it cannot be exported")
     config = OGRGConfig.from_dict(state["model_config"])
+    if mask_threshold is not None:
+        config = with_mask_threshold(config, mask_threshold)
     with safe_open(str(folder / WEIGHTS_FILE), framework="pt") as f:
         is_mgn = all(key.startswith(("trunk.", "grasp_net.")) for key in f.keys())
     model = MGN(config.mgn, load_pretrained=False) if is_mgn else OGRG(config, load_pretrained=True)
