@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the README's results tables and the shipped `tiny` checkpoints on a CPU machine.
 # Every step resumes where it stopped (collect skips written scenes; train --resume continues).
-# Takes about 5 hours on 2 idle cores (stage 4 of the grounding alone is 1.8); outputs go under runs/ (git-ignored).
+# Takes about 6 hours on 2 idle cores (stage 4 of the grounding alone is 1.8, stage 5 about 1); outputs go under runs/ (git-ignored).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OGRG=${OGRG:-.venv/bin/ogrg}
@@ -21,6 +21,8 @@ $OGRG collect --out runs/data/train-spatial-2 --scenes 5000 --seed 5 --grasps-pe
   --instructions-per-kind 2 --workers 2
 $OGRG collect --out runs/data/train-grasps --scenes 700 --seed 3 --grasps-per-scene 4 --protocol-share 0.5 --workers 2
 $OGRG collect --out runs/data/test-spatial --scenes 300 --seed 4 --grasps-per-scene 0 --protocol-share 0.5
+#    val-spatial:   200 more scenes drawn like test-spatial, for choices made after training (mask threshold, stage)
+$OGRG collect --out runs/data/val-spatial --scenes 200 --seed 9 --grasps-per-scene 0 --protocol-share 0.5
 $OGRG collect --out runs/data/test --scenes 150 --seed 1 --grasps-per-scene 0
 
 # 2. Grounding: the shipped model and the no-depth ablation with the same budget, side by side at one
@@ -44,6 +46,11 @@ for depth in "" "-nodepth"; do
     $OGRG train --task rga --data runs/data/train-spatial --data runs/data/train-spatial-2 --preset tiny$depth \
       --out runs/train/tiny$depth-pos-rga --resume --steps 17500 --batch-size 8 --lr 5e-4 --image-size 160 \
       --threads 1 --freeze-text --export runs/export/tiny$depth-pos-rga-17k.safetensors
+    # stage 5: 8000 steps more at half stage 4's rate, with the auxiliary loss on Rel instructions' reference object
+    $OGRG train --task rga --data runs/data/train-spatial --data runs/data/train-spatial-2 --preset tiny$depth \
+      --out runs/train/tiny$depth-ref-rga --init runs/export/tiny$depth-pos-rga-17k.safetensors --steps 8000 \
+      --batch-size 8 --lr 2.5e-4 --image-size 160 --threads 1 --freeze-text --reference-loss 0.5 \
+      --export runs/export/tiny$depth-ref-rga-8k.safetensors
   ) &
 done
 wait
@@ -62,35 +69,47 @@ $OGRG rgs train --data runs/rgs-fixture --preset tiny --init runs/export/tiny-rg
 $OGRG rgs eval --checkpoint runs/train/tiny-rgs/ogrg-rgs.safetensors --data runs/rgs-fixture --workers 0 \
   --name "tiny, fine-tuned from RGA (simulated fixture)" --json runs/eval-rgs-tiny.json
 
-# 5. Ship: copy the checkpoints into the package (what `ogrg trial` loads by default).
-cp runs/export/tiny-pos-rga-17k.safetensors ogrg_robot/weights/ogrg-tiny-rga.safetensors
-cp runs/export/tiny-pos-rga-17k.json ogrg_robot/weights/ogrg-tiny-rga.json
+# 5. Choices made on the validation scenes, then ship (what `ogrg trial` loads by default).
+#    The mask threshold, for the stage-4 model (0.4 scored best), then stage 5 at that threshold (it scored
+#    lower than stage 4, so stage 4 ships). The exports store the threshold with the weights.
+for t in 0.3 0.4 0.5; do
+  $OGRG eval --protocol grounding --scenes runs/data/val-spatial --checkpoint runs/export/tiny-pos-rga-17k.safetensors \
+    --mask-threshold $t --json runs/eval-val-tiny-pos-rga-17k-t$t.json
+done
+$OGRG eval --protocol grounding --scenes runs/data/val-spatial --checkpoint runs/export/tiny-ref-rga-8k.safetensors \
+  --mask-threshold 0.4 --json runs/eval-val-tiny-ref-rga-8k.json
+$OGRG model export runs/train/tiny-pos-rga ogrg_robot/weights/ogrg-tiny-rga.safetensors --mask-threshold 0.4
+$OGRG model export runs/train/tiny-nodepth-pos-rga runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors --mask-threshold 0.4
 cp runs/export/tiny-mgn.safetensors ogrg_robot/weights/mgn-tiny.safetensors
 cp runs/export/tiny-mgn.json ogrg_robot/weights/mgn-tiny.json
 cp runs/train/tiny-rgs/ogrg-rgs.safetensors ogrg_robot/weights/ogrg-tiny-rgs.safetensors
 cp runs/train/tiny-rgs/ogrg-rgs.json ogrg_robot/weights/ogrg-tiny-rgs.json
 
 # 6. Evaluation: grounding oIoU per instruction kind, and grasp success on the paper's protocol.
-# the shipped model and its ablation (likeliest mask region, the default, and every region), then the earlier
-# stages with every region (as they were measured when they shipped): stage 3, and stage 2 (no position features)
-for run in tiny-pos-rga-17k tiny-nodepth-pos-rga-17k; do
-  $OGRG eval --protocol grounding --scenes runs/data/test-spatial --checkpoint runs/export/$run.safetensors \
-    --json runs/eval-grounding-$run.json
+G="$OGRG eval --protocol grounding --scenes runs/data/test-spatial"
+# the shipped model (mirror averaging, threshold 0.4, likeliest mask region) and each of those steps turned off
+$G --json runs/eval-grounding-shipped.json
+$G --no-mirror --json runs/eval-grounding-shipped-nomirror.json
+$G --all-regions --json runs/eval-grounding-shipped-all.json
+# the same weights as shipped before (threshold 0.5, no mirror averaging)
+$G --checkpoint runs/export/tiny-pos-rga-17k.safetensors --no-mirror --json runs/eval-grounding-tiny-pos-rga-17k.json
+# the no-depth ablation with the same data, steps and inference; stage 5, tried and not shipped
+$G --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors --json runs/eval-grounding-nodepth-t04.json
+$G --checkpoint runs/export/tiny-ref-rga-8k.safetensors --mask-threshold 0.4 --json runs/eval-grounding-ref-8k.json
+# earlier stages as they were measured when they shipped (every region, no mirror averaging, threshold 0.5)
+for run in tiny-pos-rga tiny-nodepth-pos-rga tiny-rga tiny-nodepth-rga; do
+  $G --checkpoint runs/export/$run.safetensors --all-regions --no-mirror --json runs/eval-grounding-$run-all.json
 done
-for run in tiny-pos-rga-17k tiny-pos-rga tiny-nodepth-pos-rga tiny-rga tiny-nodepth-rga; do
-  $OGRG eval --protocol grounding --scenes runs/data/test-spatial --checkpoint runs/export/$run.safetensors \
-    --all-regions --json runs/eval-grounding-$run-all.json
-done
-$OGRG eval --protocol paper --cases 1600 --grounder model --grasp mgn --json runs/eval-paper-tiny.json
+$OGRG eval --protocol paper --cases 1600 --grounder model --grasp mgn --json runs/eval-paper-shipped.json
 CASES=${CASES:-300}
 $OGRG eval --protocol paper --cases "$CASES" --grounder model --grasp mgn \
-  --checkpoint runs/export/tiny-nodepth-pos-rga-17k.safetensors --json runs/eval-paper-tiny-nodepth.json
+  --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors --json runs/eval-paper-nodepth-t04.json
 $OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp mgn --json runs/eval-paper-oracle-mgn.json
 $OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp geometric --json runs/eval-paper-oracle-geometric.json
 $OGRG eval --protocol mixed --cases 100 --grounder oracle --grasp geometric --json runs/eval-oracle-mixed.json
 # RGS in the loop against RGA + MGN on the same 60 mixed scenes
-$OGRG eval --protocol mixed --cases 60 --grasp rgs --json runs/eval-mixed-rgs.json
-$OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --json runs/eval-mixed-mgn.json
+$OGRG eval --protocol mixed --cases 60 --grasp rgs --json runs/eval-mixed-rgs-shipped.json
+$OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --json runs/eval-mixed-mgn-shipped.json
 
 # 7. Timings.
 .venv/bin/python benchmarks/bench_trial.py --trials 20 --grounder model --grasp mgn

@@ -161,7 +161,7 @@ def evaluate(
                                      help="Keep every region of the model's mask (default: the likeliest one)."),
     mirror: bool = typer.Option(True, "--mirror/--no-mirror",
                                 help="Average the model's mask with its mask for the mirrored image and instruction."),
-    mask_threshold: Optional[float] = typer.Option(None, help="Mask probability threshold; default: the checkpoint's (0.5)."),
+    mask_threshold: Optional[float] = typer.Option(None, help="Mask probability threshold; default: the checkpoint's (0.4 for the shipped one)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the results as JSON."),
 ) -> None:
     """Evaluate on the simulated rig (grasp success per setting, grounding oIoU per kind), or RGS on OCID-VLG."""

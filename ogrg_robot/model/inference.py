@@ -58,9 +58,8 @@ class OGRGGrounder:
         depth = frame.depth if cfg.use_depth else None
         inputs = [prepare_frame(frame.rgb, depth, cfg.image_size)]
         texts = [instruction]
-        # The mirror is taken of the frame, before letterboxing: the depth's nearest-neighbour downsampling then
-        # reads the other column of each pair: a little more diversity (a point of avg oIoU above mirroring the
-        # letterboxed input, on the grounding test set).
+        # The frame itself is mirrored, before letterboxing, so the depth's nearest-neighbour downsampling reads
+        # the other pixel of each pair: the second view differs a little more from the first.
         if self.mirror:
             inputs.append(prepare_frame(frame.rgb[:, ::-1].copy(), None if depth is None else depth[:, ::-1].copy(),
                                         cfg.image_size))
