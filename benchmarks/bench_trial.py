@@ -20,6 +20,7 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--grounder", default="auto", help="auto (shipped model if present), model or oracle")
     parser.add_argument("--grasp", default="auto", help="auto, mgn or geometric")
+    parser.add_argument("--no-mirror", action="store_true", help="ground without mirror averaging (one view)")
     args = parser.parse_args()
 
     import torch
@@ -35,7 +36,8 @@ def main() -> None:
     rig = open_rig(sim_config())
     world = rig.extras["world"]
     choice = svc.resolve_choice(args.grounder, args.grasp, "rga")
-    services = Services(grounder=svc.make_grounder(choice.grounder, rig, task=choice.task),
+    services = Services(grounder=svc.make_grounder(choice.grounder, rig, task=choice.task,
+                                                   mirror=False if args.no_mirror else None),
                         predictor=svc.make_predictor(choice.grasp), kinematics=ArmKinematics())
     phases: dict[str, list[float]] = {}
     to_plan: list[float] = []

@@ -159,8 +159,9 @@ def evaluate(
     mgn_checkpoint: Optional[Path] = typer.Option(None, help="MGN checkpoint; default: the shipped one."),
     all_regions: bool = typer.Option(False, "--all-regions",
                                      help="Keep every region of the model's mask (default: the likeliest one)."),
-    mirror: bool = typer.Option(True, "--mirror/--no-mirror",
-                                help="Average the model's mask with its mask for the mirrored image and instruction."),
+    mirror: Optional[bool] = typer.Option(None, "--mirror/--no-mirror",
+                                          help="Average the model's mask with its mask for the mirrored image and "
+                                               "instruction (default: on for RGA models, off for RGS)."),
     mask_threshold: Optional[float] = typer.Option(None, help="Mask probability threshold; default: the checkpoint's (0.4 for the shipped one)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the results as JSON."),
 ) -> None:

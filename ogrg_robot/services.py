@@ -67,11 +67,12 @@ def resolve_choice(grounder: str, grasp: str, task: str, simulated: bool = True)
 
 
 def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, task: str = "rga",
-                  one_region: bool = True, mirror: bool = True, mask_threshold: float | None = None):
+                  one_region: bool = True, mirror: bool | None = None,
+                  mask_threshold: float | None = None):
     """The oracle, or the network from ``checkpoint`` (default: the shipped one for ``task``).
 
     ``one_region``: the network keeps only its mask's likeliest connected region (OGRGGrounder);
-    ``mirror``: it averages its mask with the mirrored image's (OGRGGrounder.mirror);
+    ``mirror``: it averages its mask with the mirrored image's (default: OGRGGrounder's, on for RGA);
     ``mask_threshold``: replaces the checkpoint's mask probability threshold.
     """
     if name == "oracle":
@@ -88,7 +89,8 @@ def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, ta
 
     grounder = load_grounder(path)
     grounder.one_region = one_region
-    grounder.mirror = mirror
+    if mirror is not None:
+        grounder.mirror = mirror
     if mask_threshold is not None:
         from ogrg_robot.model.config import with_mask_threshold
 

@@ -174,7 +174,9 @@ def test_mirror_averaging_grounds_the_mirrored_pass_with_the_mirrored_words():
     config = preset_config("tiny", "rga", image_size=64)
     tokenizer = load_tokenizer(config.text)
     grounder = OGRGGrounder(SideFromText(tokenizer), tokenizer, config)
-    assert grounder.mirror
+    assert grounder.mirror  # on for RGA; off for RGS, whose grasp maps come from the first view only
+    rgs = preset_config("tiny", "rgs", image_size=64)
+    assert not OGRGGrounder(RedIsTheTarget("rgs"), tokenizer, rgs).mirror
     g = grounder.ground(_frame(), "the left one")
     np.testing.assert_allclose(g.score[:, : W // 2 - 2], 1.0, atol=1e-3)
     np.testing.assert_allclose(g.score[:, W // 2 + 2 :], 0.0, atol=1e-3)

@@ -48,7 +48,8 @@ class OGRGGrounder:
         self.one_region = True  # False: the thresholded mask as the network gives it (`ogrg eval --all-regions`)
         # Also ground the mirrored image with "left" and "right" swapped, and average the two mask
         # probabilities: a test-time augmentation that costs a second image in the batch (`ogrg eval --no-mirror`).
-        self.mirror = True
+        # Off for RGS: its grasp maps come from the first view only, and its grounding measured worse with it.
+        self.mirror = config.task == "rga"
 
     @torch.inference_mode()
     def ground(self, frame: RGBDFrame, instruction: str) -> Grounding:
