@@ -101,6 +101,11 @@ for run in tiny-pos-rga tiny-nodepth-pos-rga tiny-rga tiny-nodepth-rga; do
   $G --checkpoint runs/export/$run.safetensors --all-regions --no-mirror --json runs/eval-grounding-$run-all.json
 done
 $OGRG eval --protocol paper --cases 1600 --grounder model --grasp mgn --json runs/eval-paper-shipped.json
+# the mask threshold on other grasp cases (validation seed): 0.4 against 0.5
+for t in 0.4 0.5; do
+  $OGRG eval --protocol paper --cases 600 --seed 2000 --grounder model --grasp mgn --mask-threshold $t \
+    --json runs/eval-val-paper-t$t.json
+done
 CASES=${CASES:-300}
 $OGRG eval --protocol paper --cases "$CASES" --grounder model --grasp mgn \
   --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors --json runs/eval-paper-nodepth-t04.json
@@ -109,9 +114,11 @@ $OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp geometric
 $OGRG eval --protocol mixed --cases 100 --grounder oracle --grasp geometric --json runs/eval-oracle-mixed.json
 # RGS in the loop against RGA + MGN on the same 60 mixed scenes
 $OGRG eval --protocol mixed --cases 60 --grasp rgs --json runs/eval-mixed-rgs-shipped.json
+$OGRG eval --protocol mixed --cases 60 --grasp rgs --mirror --json runs/eval-mixed-rgs-mirror.json  # why it is off
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --json runs/eval-mixed-mgn-shipped.json
 
 # 7. Timings.
 .venv/bin/python benchmarks/bench_trial.py --trials 20 --grounder model --grasp mgn
+.venv/bin/python benchmarks/bench_trial.py --trials 20 --grounder model --grasp mgn --no-mirror
 .venv/bin/python benchmarks/bench_motion.py
 .venv/bin/python benchmarks/bench_model.py
