@@ -101,6 +101,7 @@ for run in tiny-pos-rga tiny-nodepth-pos-rga tiny-rga tiny-nodepth-rga; do
   $G --checkpoint runs/export/$run.safetensors --all-regions --no-mirror --json runs/eval-grounding-$run-all.json
 done
 $OGRG eval --protocol paper --cases 1600 --grounder model --grasp mgn --json runs/eval-paper-shipped.json
+$OGRG eval --protocol paper --cases 1600 --grounder model --grasp mgn --workers 2 --json runs/eval-paper-shipped-w2.json
 # the mask threshold on other grasp cases (validation seed): 0.4 against 0.5
 for t in 0.4 0.5; do
   $OGRG eval --protocol paper --cases 600 --seed 2000 --grounder model --grasp mgn --mask-threshold $t \

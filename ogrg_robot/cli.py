@@ -163,6 +163,7 @@ def evaluate(
                                           help="Average the model's mask with its mask for the mirrored image and "
                                                "instruction (default: on for RGA models, off for RGS)."),
     mask_threshold: Optional[float] = typer.Option(None, help="Mask probability threshold; default: the checkpoint's (0.4 for the shipped one)."),
+    workers: int = typer.Option(1, help="Grasp protocols: processes, one simulated rig each (2 on 2 cores halves the time)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the results as JSON."),
 ) -> None:
     """Evaluate on the simulated rig (grasp success per setting, grounding oIoU per kind), or RGS on OCID-VLG."""
@@ -188,17 +189,13 @@ def evaluate(
             json_out.write_text(scores.to_json())
         return
 
-    def make_services(rig):
-        from ogrg_robot.loop import Services
-        from ogrg_robot.motion.kinematics import ArmKinematics
+    import functools
 
-        choice = svc.resolve_choice(grounder, grasp, task)
-        return Services(grounder=svc.make_grounder(choice.grounder, rig, checkpoint, choice.task,
-                                                   one_region=not all_regions, mirror=mirror,
-                                                   mask_threshold=mask_threshold),
-                        predictor=svc.make_predictor(choice.grasp, mgn_checkpoint), kinematics=ArmKinematics())
-
-    report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed)
+    # A partial of a module-level function, so that worker processes can build their own services.
+    make_services = functools.partial(svc.eval_services, choice=svc.resolve_choice(grounder, grasp, task),
+                                      checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
+                                      one_region=not all_regions, mirror=mirror, mask_threshold=mask_threshold)
+    report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed, workers=workers)
     typer.echo(f"method: {report.method}")
     typer.echo(report.table())
     if json_out:

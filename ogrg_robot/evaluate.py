@@ -108,22 +108,53 @@ def mixed_cases(cases: int, seed: int) -> list[Case]:
 
 
 def eval_grasp(make_services, protocol: str = "paper", cases: int = 1600, seed: int = 0,
-               progress: bool = True) -> GraspReport:
-    """Run every case once on one simulated rig; ``make_services(rig)`` builds the loop's services."""
-    from tqdm import tqdm
+               progress: bool = True, workers: int = 1) -> GraspReport:
+    """Run every case once on a simulated rig; ``make_services(rig)`` builds the loop's services.
 
-    from ogrg_robot.loop import method_name, run_trial
-    from ogrg_robot.rig import PANDA_HOME_Q, open_rig, sim_config
+    ``workers`` > 1 runs the cases in that many processes, one rig each (``make_services`` must then
+    pickle, e.g. a functools.partial of a module-level function). They run the same cases; with a network
+    a few can end differently, as its float sums change with the thread count (each worker gets its share).
+    """
+    from tqdm import tqdm
 
     if protocol not in ("paper", "mixed"):
         raise OgrgError(f"unknown protocol '{protocol}'; choose paper or mixed")
+    if workers < 1:
+        raise OgrgError(f"--workers {workers}: give 1 or more worker processes")
     all_cases = paper_cases(cases, seed) if protocol == "paper" else mixed_cases(cases, seed)
-    rig = open_rig(sim_config())
+    bar = tqdm(total=len(all_cases), desc=f"eval {protocol}", unit="case", disable=not progress)
+    if workers == 1 or len(all_cases) <= 10:
+        method, by_index = _run_cases(make_services, seed, all_cases, on_case=lambda: bar.update(1))
+    else:
+        import multiprocessing
+
+        chunks = [all_cases[i : i + 10] for i in range(0, len(all_cases), 10)]
+        by_index: dict[int, CaseResult] = {}
+        with multiprocessing.get_context("spawn").Pool(workers, _init_case_worker,
+                                                       (make_services, seed, workers)) as pool:
+            for chunk, (method, done) in zip(chunks, pool.imap(_run_chunk_in_worker, chunks)):
+                by_index.update(done)
+                bar.update(len(chunk))
+    bar.close()
+    report = GraspReport(protocol, method)
+    report.results = [by_index[i] for i in sorted(by_index)]  # case order, however many workers ran them
+    return report
+
+
+def _run_cases(make_services, seed: int, cases: list[Case], on_case=lambda: None, rig=None,
+               services=None) -> tuple[str, dict[int, CaseResult]]:
+    """(method name, {case index: result}) for ``cases`` (skipped ones are left out), on ``rig`` or a new one."""
+    from ogrg_robot.loop import method_name, run_trial
+    from ogrg_robot.rig import PANDA_HOME_Q, open_rig, sim_config
+
+    own_rig = rig is None
+    rig = rig or open_rig(sim_config())
     world = rig.extras["world"]
-    services = make_services(rig)
-    report = GraspReport(protocol, method_name(services))
+    services = services or make_services(rig)
+    results: dict[int, CaseResult] = {}
     try:
-        for case in tqdm(all_cases, desc=f"eval {protocol}", unit="case", disable=not progress):
+        for case in cases:
+            on_case()
             world.load_scene(case.spec)
             world.reset_robot(np.asarray(PANDA_HOME_Q))
             rig.gripper.open()
@@ -135,14 +166,35 @@ def eval_grasp(make_services, protocol: str = "paper", cases: int = 1600, seed: 
                 outcome = run_trial(rig, services, instruction.text, until_verify=True)
             except DriverError as exc:  # the simulated arm was blocked: a failed attempt, not a crash
                 known = getattr(exc, "outcome", None)
-                report.results.append(CaseResult(case.setting, instruction.text,
-                                                 known.grounding_correct if known else None, False, str(exc)))
+                results[case.index] = CaseResult(case.setting, instruction.text,
+                                                 known.grounding_correct if known else None, False, str(exc))
                 continue
-            report.results.append(CaseResult(case.setting, instruction.text, outcome.grounding_correct,
-                                             bool(outcome.grasp_success), outcome.failure_reason))
+            results[case.index] = CaseResult(case.setting, instruction.text, outcome.grounding_correct,
+                                             bool(outcome.grasp_success), outcome.failure_reason)
     finally:
-        rig.close()
-    return report
+        if own_rig:
+            rig.close()
+    return method_name(services), results
+
+
+_worker: dict = {}  # per worker process: its rig and services, built once
+
+
+def _init_case_worker(make_services, seed: int, workers: int) -> None:
+    import os
+
+    import torch
+
+    from ogrg_robot.rig import open_rig, sim_config
+
+    torch.set_num_threads(max(1, (os.cpu_count() or 1) // workers))  # the workers share the cores
+    rig = open_rig(sim_config())
+    _worker.update(make_services=make_services, seed=seed, rig=rig, services=make_services(rig))
+
+
+def _run_chunk_in_worker(cases: list[Case]) -> tuple[str, dict[int, CaseResult]]:
+    w = _worker
+    return _run_cases(w["make_services"], w["seed"], cases, rig=w["rig"], services=w["services"])
 
 
 def _instruction_for(case: Case, objects, rng):

@@ -117,3 +117,14 @@ def make_predictor(name: str, checkpoint: Path | None = None):
     from ogrg_robot.model.inference import load_predictor
 
     return load_predictor(path)
+
+
+def eval_services(rig: Rig, choice: Choice, checkpoint: Path | None = None, mgn_checkpoint: Path | None = None,
+                  one_region: bool = True, mirror: bool | None = None, mask_threshold: float | None = None):
+    """The loop's services for `ogrg eval` on ``rig``: the chosen grounder and grasp predictor, and IK."""
+    from ogrg_robot.loop import Services
+    from ogrg_robot.motion.kinematics import ArmKinematics
+
+    return Services(grounder=make_grounder(choice.grounder, rig, checkpoint, choice.task, one_region=one_region,
+                                           mirror=mirror, mask_threshold=mask_threshold),
+                    predictor=make_predictor(choice.grasp, mgn_checkpoint), kinematics=ArmKinematics())

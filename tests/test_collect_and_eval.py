@@ -229,3 +229,18 @@ def test_the_reference_loss_trains_a_reference_output_that_inference_ignores(col
     assert grounder.model.reference is not None and torch.count_nonzero(grounder.model.reference.weight) > 0
     frame, _ = load_scene_frame(scene_path(collected, 0))
     assert grounder.ground(frame, "pick up the red cup").mask.shape == frame.depth.shape
+
+
+def test_two_worker_processes_give_the_same_grasp_report_as_one():
+    """With the oracle and the geometric grasp (no network whose float sums vary with threads), exactly the same."""
+    import functools
+
+    from ogrg_robot import services
+    from ogrg_robot.evaluate import eval_grasp
+
+    make = functools.partial(services.eval_services, choice=services.Choice("oracle", "geometric", "rga"))
+    one = eval_grasp(make, protocol="mixed", cases=12, seed=3, progress=False)
+    two = eval_grasp(make, protocol="mixed", cases=12, seed=3, progress=False, workers=2)
+    assert one.method == two.method == "oracle+geometric"
+    assert len(one.results) == 12 and one.results == two.results
+    assert one.rates() == two.rates()
