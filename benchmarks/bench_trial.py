@@ -28,17 +28,14 @@ def main() -> None:
     from ogrg_robot import services as svc
     from ogrg_robot.errors import DriverError
     from ogrg_robot.evaluate import mixed_cases
-    from ogrg_robot.loop import Services, method_name, run_trial
-    from ogrg_robot.motion.kinematics import ArmKinematics
+    from ogrg_robot.loop import method_name, run_trial
     from ogrg_robot.rig import PANDA_HOME_Q, open_rig, sim_config
     from ogrg_robot.sim import language
 
     rig = open_rig(sim_config())
     world = rig.extras["world"]
     choice = svc.resolve_choice(args.grounder, args.grasp, "rga")
-    services = Services(grounder=svc.make_grounder(choice.grounder, rig, task=choice.task,
-                                                   mirror=False if args.no_mirror else None),
-                        predictor=svc.make_predictor(choice.grasp), kinematics=ArmKinematics())
+    services = svc.eval_services(rig, choice, mirror=False if args.no_mirror else None)
     phases: dict[str, list[float]] = {}
     to_plan: list[float] = []
     successes = 0

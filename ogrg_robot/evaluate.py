@@ -177,7 +177,7 @@ def _run_cases(make_services, seed: int, cases: list[Case], on_case=lambda: None
     return method_name(services), results
 
 
-_worker: dict = {}  # per worker process: its rig and services, built once
+_worker: dict = {}  # per worker process: the seed, its rig and its services, built once
 
 
 def _init_case_worker(make_services, seed: int, workers: int) -> None:
@@ -189,12 +189,12 @@ def _init_case_worker(make_services, seed: int, workers: int) -> None:
 
     torch.set_num_threads(max(1, (os.cpu_count() or 1) // workers))  # the workers share the cores
     rig = open_rig(sim_config())
-    _worker.update(make_services=make_services, seed=seed, rig=rig, services=make_services(rig))
+    _worker.update(seed=seed, rig=rig, services=make_services(rig))
 
 
 def _run_chunk_in_worker(cases: list[Case]) -> tuple[str, dict[int, CaseResult]]:
     w = _worker
-    return _run_cases(w["make_services"], w["seed"], cases, rig=w["rig"], services=w["services"])
+    return _run_cases(None, w["seed"], cases, rig=w["rig"], services=w["services"])
 
 
 def _instruction_for(case: Case, objects, rng):

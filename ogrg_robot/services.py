@@ -121,7 +121,7 @@ def make_predictor(name: str, checkpoint: Path | None = None):
 
 def eval_services(rig: Rig, choice: Choice, checkpoint: Path | None = None, mgn_checkpoint: Path | None = None,
                   one_region: bool = True, mirror: bool | None = None, mask_threshold: float | None = None):
-    """The loop's services for `ogrg eval` on ``rig``: the chosen grounder and grasp predictor, and IK."""
+    """The loop's services for evaluations and benchmarks on ``rig``: the chosen grounder and grasp predictor, IK."""
     from ogrg_robot.loop import Services
     from ogrg_robot.motion.kinematics import ArmKinematics
 

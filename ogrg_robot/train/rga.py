@@ -76,7 +76,8 @@ class GroundingDataset(Dataset):
         mask = torch.from_numpy((frame.segmentation == ins["target"]).astype(np.float32))[None]
         # The reference object of a Rel instruction, for the auxiliary loss (all zeros, and not counted, otherwise).
         ref = ins.get("reference")
-        reference = torch.from_numpy((frame.segmentation == (-2 if ref is None else ref)).astype(np.float32))[None]
+        reference = (torch.zeros_like(mask) if ref is None
+                     else torch.from_numpy((frame.segmentation == ref).astype(np.float32))[None])
         return {"image": frame.image, "depth": frame.depth, "input_ids": self.input_ids[i],
                 "attention_mask": self.attention_mask[i], "mask": mask, "reference": reference,
                 "has_reference": torch.tensor(ref is not None)}
@@ -195,8 +196,6 @@ def export_run(run_dir: Path, out: Path, mask_threshold: float | None = None) ->
     ``mask_threshold``: the grounding model's mask threshold to store (one chosen on validation scenes).
     Returns the part ("ogrg" or "mgn") and the step the checkpoint was taken at.
     """
-    import dataclasses
-
     from safetensors import safe_open
 
     from ogrg_robot.model.checkpoint import save_checkpoint
