@@ -1,6 +1,7 @@
 """Per-phase time of simulated trials: perceive, ground, grasp, plan, execute, and perception -> planned motion.
 
 Run: python benchmarks/bench_trial.py [--trials 10] [--grounder oracle|model] [--grasp geometric|mgn]
+                                     [--views flips|mirror|none] [--mgn-pick checked|argmax]
 Uses the cases of `ogrg eval --protocol mixed` (seed 1000) and stops each trial after the lift
 check, as the evaluation does. "execute" is simulated time stepped as fast as the CPU allows,
 not robot time. Prints medians and 90th percentiles; nothing is asserted.
@@ -20,7 +21,8 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--grounder", default="auto", help="auto (shipped model if present), model or oracle")
     parser.add_argument("--grasp", default="auto", help="auto, mgn or geometric")
-    parser.add_argument("--no-mirror", action="store_true", help="ground without mirror averaging (one view)")
+    parser.add_argument("--views", default=None, help="the grounder's test-time views: flips (default), mirror or none")
+    parser.add_argument("--mgn-pick", default="checked", help="checked (default) or argmax")
     args = parser.parse_args()
 
     import torch
@@ -35,14 +37,13 @@ def main() -> None:
     rig = open_rig(sim_config())
     world = rig.extras["world"]
     choice = svc.resolve_choice(args.grounder, args.grasp, "rga")
-    services = svc.eval_services(rig, choice, mirror=False if args.no_mirror else None)
+    services = svc.eval_services(rig, choice, views=args.views, mgn_pick=args.mgn_pick)
     phases: dict[str, list[float]] = {}
     to_plan: list[float] = []
     successes = 0
     for case in mixed_cases(args.trials + 1, seed=1000):
-        world.load_scene(case.spec)
-        world.reset_robot(np.asarray(PANDA_HOME_Q))
         rig.gripper.open()
+        world.start_case(case.spec, np.asarray(PANDA_HOME_Q))
         instruction = language.generate(rig.truth.objects(), np.random.default_rng([1000, case.index, 1]),
                                         kind=case.kind)
         try:

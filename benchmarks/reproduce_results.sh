@@ -71,13 +71,21 @@ $OGRG rgs eval --checkpoint runs/train/tiny-rgs/ogrg-rgs.safetensors --data runs
 
 # 5. Choices made on the validation scenes, then ship (what `ogrg trial` loads by default).
 #    The mask threshold, for the stage-4 model (0.4 scored best), then stage 5 at that threshold (it scored
-#    lower than stage 4, so stage 4 ships). The exports store the threshold with the weights.
+#    lower than stage 4, so stage 4 ships), both with the two views then shipped; then the four flipped views
+#    against those two (flips scored best). The exports store the threshold with the weights.
+V="$OGRG eval --protocol grounding --scenes runs/data/val-spatial"
 for t in 0.3 0.4 0.5; do
-  $OGRG eval --protocol grounding --scenes runs/data/val-spatial --checkpoint runs/export/tiny-pos-rga-17k.safetensors \
-    --mask-threshold $t --json runs/eval-val-tiny-pos-rga-17k-t$t.json
+  $V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold $t --views mirror \
+    --json runs/eval-val-tiny-pos-rga-17k-t$t.json
 done
-$OGRG eval --protocol grounding --scenes runs/data/val-spatial --checkpoint runs/export/tiny-ref-rga-8k.safetensors \
-  --mask-threshold 0.4 --json runs/eval-val-tiny-ref-rga-8k.json
+$V --checkpoint runs/export/tiny-ref-rga-8k.safetensors --mask-threshold 0.4 --views mirror \
+  --json runs/eval-val-tiny-ref-rga-8k.json
+$V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold 0.4 --views flips \
+  --json runs/eval-val-tiny-pos-rga-17k-flips.json
+#    The MGN's pick on validation grasp cases with perfect masks: checked (the default) against argmax.
+$OGRG eval --protocol paper --cases 360 --seed 2000 --grounder oracle --grasp mgn --workers 2 --json runs/eval-val-oracle-checked.json
+$OGRG eval --protocol paper --cases 360 --seed 2000 --grounder oracle --grasp mgn --mgn-pick argmax --workers 2 \
+  --json runs/eval-val-oracle-argmax.json
 $OGRG model export runs/train/tiny-pos-rga ogrg_robot/weights/ogrg-tiny-rga.safetensors --mask-threshold 0.4
 $OGRG model export runs/train/tiny-nodepth-pos-rga runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors --mask-threshold 0.4
 cp runs/export/tiny-mgn.safetensors ogrg_robot/weights/mgn-tiny.safetensors
@@ -85,41 +93,45 @@ cp runs/export/tiny-mgn.json ogrg_robot/weights/mgn-tiny.json
 cp runs/train/tiny-rgs/ogrg-rgs.safetensors ogrg_robot/weights/ogrg-tiny-rgs.safetensors
 cp runs/train/tiny-rgs/ogrg-rgs.json ogrg_robot/weights/ogrg-tiny-rgs.json
 
-# 6. Evaluation: grounding oIoU per instruction kind, and grasp success on the paper's protocol.
+# 6. Evaluation: grounding oIoU per kind, and grasp success on the paper's protocol.
 G="$OGRG eval --protocol grounding --scenes runs/data/test-spatial"
-# the shipped model (mirror averaging, threshold 0.4, likeliest mask region) and each of those steps turned off
-$G --json runs/eval-grounding-shipped.json
-$G --no-mirror --json runs/eval-grounding-shipped-nomirror.json
-$G --all-regions --json runs/eval-grounding-shipped-all.json
-# the same weights as shipped before (threshold 0.5, no mirror averaging)
-$G --checkpoint runs/export/tiny-pos-rga-17k.safetensors --no-mirror --json runs/eval-grounding-tiny-pos-rga-17k.json
+# the shipped model (four flipped views, threshold 0.4, likeliest mask region) and each of those steps turned off
+$G --json runs/eval-grounding-shipped-flips.json
+$G --views mirror --json runs/eval-grounding-shipped-mirror.json   # the shipped inference before (two views)
+$G --views none --json runs/eval-grounding-shipped-nomirror.json
+$G --all-regions --json runs/eval-grounding-shipped-all-flips.json
+# the same weights as shipped two versions ago (threshold 0.5, one view)
+$G --checkpoint runs/export/tiny-pos-rga-17k.safetensors --views none --json runs/eval-grounding-tiny-pos-rga-17k.json
 # the no-depth ablation with the same data, steps and inference; stage 5, tried and not shipped
-$G --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors --json runs/eval-grounding-nodepth-t04.json
-$G --checkpoint runs/export/tiny-ref-rga-8k.safetensors --mask-threshold 0.4 --json runs/eval-grounding-ref-8k.json
-# earlier stages as they were measured when they shipped (every region, no mirror averaging, threshold 0.5)
+$G --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors --json runs/eval-grounding-nodepth-flips.json
+$G --checkpoint runs/export/tiny-ref-rga-8k.safetensors --mask-threshold 0.4 --views mirror --json runs/eval-grounding-ref-8k.json
+# earlier stages as they were measured when they shipped (every region, one view, threshold 0.5)
 for run in tiny-pos-rga tiny-nodepth-pos-rga tiny-rga tiny-nodepth-rga; do
-  $G --checkpoint runs/export/$run.safetensors --all-regions --no-mirror --json runs/eval-grounding-$run-all.json
+  $G --checkpoint runs/export/$run.safetensors --all-regions --views none --json runs/eval-grounding-$run-all.json
 done
-$OGRG eval --protocol paper --cases 1600 --grounder model --grasp mgn --json runs/eval-paper-shipped.json
-$OGRG eval --protocol paper --cases 1600 --grounder model --grasp mgn --workers 2 --json runs/eval-paper-shipped-w2.json
-# the mask threshold on other grasp cases (validation seed): 0.4 against 0.5
-for t in 0.4 0.5; do
-  $OGRG eval --protocol paper --cases 600 --seed 2000 --grounder model --grasp mgn --mask-threshold $t \
-    --json runs/eval-val-paper-t$t.json
+P="$OGRG eval --protocol paper --grasp mgn --workers 2"
+$P --cases 1600 --grounder model --json runs/eval-paper-shipped-checked.json
+$P --cases 1600 --grounder model --mgn-pick argmax --json runs/eval-paper-shipped-argmax-flips.json
+# the inference shipped before (two views, argmax), in one process and in two, as measured then
+$OGRG eval --protocol paper --cases 1600 --grounder model --grasp mgn --views mirror --mgn-pick argmax \
+  --json runs/eval-paper-shipped.json
+$P --cases 1600 --grounder model --views mirror --mgn-pick argmax --json runs/eval-paper-shipped-w2.json
+# the MGN pick and the views, chosen on other cases (validation seed 2000): checked against argmax, flips against mirror
+$P --cases 600 --seed 2000 --grounder model --json runs/eval-val-paper-checked.json
+$P --cases 600 --seed 2000 --grounder model --views mirror --json runs/eval-val-paper-checked-mirror.json
+$P --cases 600 --seed 2000 --grounder model --views mirror --mgn-pick argmax --json runs/eval-val-paper-argmax-mirror.json
+for t in 0.4 0.5; do  # the mask threshold on those cases (one process, two views, argmax, as measured then)
+  $OGRG eval --protocol paper --cases 600 --seed 2000 --grounder model --grasp mgn --mask-threshold $t --views mirror \
+    --mgn-pick argmax --json runs/eval-val-paper-t$t.json
 done
 CASES=${CASES:-300}
-$OGRG eval --protocol paper --cases "$CASES" --grounder model --grasp mgn \
-  --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors --json runs/eval-paper-nodepth-t04.json
-$OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp mgn --json runs/eval-paper-oracle-mgn.json
+$P --cases "$CASES" --grounder model --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors \
+  --json runs/eval-paper-nodepth-checked.json
+$P --cases "$CASES" --grounder oracle --json runs/eval-paper-oracle-mgn-checked.json
+$P --cases "$CASES" --grounder oracle --mgn-pick argmax --json runs/eval-paper-oracle-mgn.json
 $OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp geometric --json runs/eval-paper-oracle-geometric.json
 $OGRG eval --protocol mixed --cases 100 --grounder oracle --grasp geometric --json runs/eval-oracle-mixed.json
 # RGS in the loop against RGA + MGN on the same 60 mixed scenes
 $OGRG eval --protocol mixed --cases 60 --grasp rgs --json runs/eval-mixed-rgs-shipped.json
-$OGRG eval --protocol mixed --cases 60 --grasp rgs --mirror --json runs/eval-mixed-rgs-mirror.json  # why it is off
-$OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --json runs/eval-mixed-mgn-shipped.json
-
-# 7. Timings.
-.venv/bin/python benchmarks/bench_trial.py --trials 20 --grounder model --grasp mgn
-.venv/bin/python benchmarks/bench_trial.py --trials 20 --grounder model --grasp mgn --no-mirror
-.venv/bin/python benchmarks/bench_motion.py
-.venv/bin/python benchmarks/bench_model.py
+$OGRG eval --protocol mixed --cases 60 --grasp rgs --views mirror --json runs/eval-mixed-rgs-mirror.json  # why it is off
+$OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --workers 2 --json runs/eval-mixed-mgn-checked.json

@@ -159,10 +159,12 @@ def evaluate(
     mgn_checkpoint: Optional[Path] = typer.Option(None, help="MGN checkpoint; default: the shipped one."),
     all_regions: bool = typer.Option(False, "--all-regions",
                                      help="Keep every region of the model's mask (default: the likeliest one)."),
-    mirror: Optional[bool] = typer.Option(None, "--mirror/--no-mirror",
-                                          help="Average the model's mask with its mask for the mirrored image and "
-                                               "instruction (default: on for RGA models, off for RGS)."),
+    views: Optional[str] = typer.Option(None, help="Average the model's masks over flipped views of the image and "
+                                                   "instruction: flips (mirrored and upside down), mirror or none "
+                                                   "(default: flips for RGA models, none for RGS)."),
     mask_threshold: Optional[float] = typer.Option(None, help="Mask probability threshold; default: the checkpoint's (0.4 for the shipped one)."),
+    mgn_pick: str = typer.Option("checked", help="MGN grasp: checked (the best free grasp on the mask's interior) "
+                                                 "or argmax (the paper's rule: the best anywhere on the mask)."),
     workers: int = typer.Option(1, help="Grasp protocols: processes, one simulated rig each (2 on 2 cores halves the time)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the results as JSON."),
 ) -> None:
@@ -181,7 +183,7 @@ def evaluate(
         if scenes_dir is None:
             raise OgrgError("--protocol grounding needs --scenes DIR (collect one with `ogrg collect`)")
         model = svc.make_grounder("model", None, checkpoint, task, one_region=not all_regions,
-                                 mirror=mirror, mask_threshold=mask_threshold)
+                                 views=views, mask_threshold=mask_threshold)
         scores = ev.eval_grounding(model, scenes_dir)
         typer.echo(ev.grounding_table({model.name: scores.oiou}))
         typer.echo("named object picked: " + ", ".join(f"{k} {v:.1f}%" for k, v in scores.named.items()))
@@ -194,7 +196,8 @@ def evaluate(
     # A partial of a module-level function, so that worker processes can build their own services.
     make_services = functools.partial(svc.eval_services, choice=svc.resolve_choice(grounder, grasp, task),
                                       checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
-                                      one_region=not all_regions, mirror=mirror, mask_threshold=mask_threshold)
+                                      one_region=not all_regions, views=views, mask_threshold=mask_threshold,
+                                      mgn_pick=mgn_pick)
     report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed, workers=workers)
     typer.echo(f"method: {report.method}")
     typer.echo(report.table())

@@ -155,9 +155,8 @@ def _run_cases(make_services, seed: int, cases: list[Case], on_case=lambda: None
     try:
         for case in cases:
             on_case()
-            world.load_scene(case.spec)
-            world.reset_robot(np.asarray(PANDA_HOME_Q))
             rig.gripper.open()
+            world.start_case(case.spec, np.asarray(PANDA_HOME_Q))  # the same scene, whatever the last case left
             rng = np.random.default_rng([seed, case.index, 1])
             instruction = _instruction_for(case, rig.truth.objects(), rng)
             if instruction is None:

@@ -67,12 +67,12 @@ def resolve_choice(grounder: str, grasp: str, task: str, simulated: bool = True)
 
 
 def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, task: str = "rga",
-                  one_region: bool = True, mirror: bool | None = None,
+                  one_region: bool = True, views: str | None = None,
                   mask_threshold: float | None = None):
     """The oracle, or the network from ``checkpoint`` (default: the shipped one for ``task``).
 
     ``one_region``: the network keeps only its mask's likeliest connected region (OGRGGrounder);
-    ``mirror``: it averages its mask with the mirrored image's (default: OGRGGrounder's, on for RGA);
+    ``views``: the flipped views whose masks it averages (inference.VIEWS; default: OGRGGrounder's, all for RGA);
     ``mask_threshold``: replaces the checkpoint's mask probability threshold.
     """
     if name == "oracle":
@@ -89,8 +89,12 @@ def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, ta
 
     grounder = load_grounder(path)
     grounder.one_region = one_region
-    if mirror is not None:
-        grounder.mirror = mirror
+    if views is not None:
+        from ogrg_robot.model.inference import VIEWS
+
+        if views not in VIEWS:
+            raise OgrgError(f"unknown --views '{views}'; choose one of {', '.join(VIEWS)}")
+        grounder.views = views
     if mask_threshold is not None:
         from ogrg_robot.model.config import with_mask_threshold
 
@@ -104,27 +108,34 @@ def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, ta
     return grounder
 
 
-def make_predictor(name: str, checkpoint: Path | None = None):
+def make_predictor(name: str, checkpoint: Path | None = None, mgn_pick: str = "checked", table_z: float = 0.0):
+    """The grasp predictor ``name``; ``table_z``: the rig's table height, which the hand-collision checks ignore."""
     if name == "rgs":
         return None  # the RGS grounder's Q/Theta/P maps give the grasp
     if name == "geometric":
         from ogrg_robot.grasp.geometric import GeometricGraspPredictor
 
-        return GeometricGraspPredictor()
+        return GeometricGraspPredictor(table_z=table_z)
     path = Path(checkpoint) if checkpoint else SHIPPED_MGN
     if not path.is_file():
         raise OgrgError(f"no MGN checkpoint at {path}: train one with `ogrg train --task mgn` or pass --grasp geometric")
-    from ogrg_robot.model.inference import load_predictor
+    from ogrg_robot.model.inference import PICKS, load_predictor
 
-    return load_predictor(path)
+    if mgn_pick not in PICKS:
+        raise OgrgError(f"unknown --mgn-pick '{mgn_pick}'; choose one of {', '.join(PICKS)}")
+    predictor = load_predictor(path, pick=mgn_pick)
+    predictor.table_z = table_z
+    return predictor
 
 
 def eval_services(rig: Rig, choice: Choice, checkpoint: Path | None = None, mgn_checkpoint: Path | None = None,
-                  one_region: bool = True, mirror: bool | None = None, mask_threshold: float | None = None):
+                  one_region: bool = True, views: str | None = None, mask_threshold: float | None = None,
+                  mgn_pick: str = "checked"):
     """The loop's services for evaluations and benchmarks on ``rig``: the chosen grounder and grasp predictor, IK."""
     from ogrg_robot.loop import Services
     from ogrg_robot.motion.kinematics import ArmKinematics
 
     return Services(grounder=make_grounder(choice.grounder, rig, checkpoint, choice.task, one_region=one_region,
-                                           mirror=mirror, mask_threshold=mask_threshold),
-                    predictor=make_predictor(choice.grasp, mgn_checkpoint), kinematics=ArmKinematics())
+                                           views=views, mask_threshold=mask_threshold),
+                    predictor=make_predictor(choice.grasp, mgn_checkpoint, mgn_pick, rig.config.workspace.table_z),
+                    kinematics=ArmKinematics())

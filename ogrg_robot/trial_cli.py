@@ -43,7 +43,7 @@ def build_services(rig: Rig, *, task: str, grounder: str, grasp: str, checkpoint
 
     choice = svc.resolve_choice(grounder, grasp, task, simulated=not rig.is_real)
     ground = svc.make_grounder(choice.grounder, rig, checkpoint, choice.task)
-    predictor = svc.make_predictor(choice.grasp, mgn_checkpoint)
+    predictor = svc.make_predictor(choice.grasp, mgn_checkpoint, table_z=rig.config.workspace.table_z)
     kinematics = ArmKinematics()
     ledger = recorder_factory = None
     if data_root is not None:

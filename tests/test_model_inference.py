@@ -11,7 +11,8 @@ from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
 from ogrg_robot.model.backbones import load_tokenizer
 from ogrg_robot.model.checkpoint import save_checkpoint
 from ogrg_robot.model.config import preset_config
-from ogrg_robot.model.inference import MGNGraspPredictor, OGRGGrounder, likeliest_region, load_grounder, load_predictor
+from ogrg_robot.model.inference import (MGNGraspPredictor, OGRGGrounder, likeliest_region, load_grounder,
+                                        load_predictor, upside_down_instruction)
 from ogrg_robot.model.mgn import build_mgn
 from ogrg_robot.model.ogrg import build_ogrg
 from ogrg_robot.model.preprocess import Letterbox
@@ -99,11 +100,11 @@ def test_a_mask_split_over_objects_keeps_the_region_with_the_most_probability():
     np.testing.assert_array_equal(likeliest_region(one, one.astype(np.float32)), one)
 
 
-def test_predictor_takes_the_argmax_in_the_mask_with_the_documented_angle():
+def test_argmax_pick_takes_the_best_grasp_in_the_mask_with_the_documented_angle():
     config = preset_config("tiny")
     box = Letterbox.fit(H, W, config.mgn.image_size)
     u_in, v_in = box.to_input(70, 50)
-    predictor = MGNGraspPredictor(PeakAt(round(u_in), round(v_in), k=4), config)
+    predictor = MGNGraspPredictor(PeakAt(round(u_in), round(v_in), k=4), config, pick="argmax")
     mask = np.zeros((H, W), bool)
     mask[30:70, 40:100] = True
     grasp = predictor.predict(_frame(), Grounding(mask=mask))
@@ -113,7 +114,7 @@ def test_predictor_takes_the_argmax_in_the_mask_with_the_documented_angle():
     assert grasp.depth == pytest.approx(0.72)
     assert grasp.maps["affordance"].shape == (6, H, W)
     # A peak outside the mask is not taken.
-    outside = MGNGraspPredictor(PeakAt(*map(round, box.to_input(130, 100)), k=1), config)
+    outside = MGNGraspPredictor(PeakAt(*map(round, box.to_input(130, 100)), k=1), config, pick="argmax")
     grasp = outside.predict(_frame(), Grounding(mask=mask))
     assert mask[int(grasp.v), int(grasp.u)]
     assert predictor.predict(_frame(), Grounding(mask=np.zeros((H, W), bool))) is None
@@ -122,7 +123,7 @@ def test_predictor_takes_the_argmax_in_the_mask_with_the_documented_angle():
 def test_missing_depth_at_the_grasp_falls_back_to_valid_depths_nearby():
     config = preset_config("tiny")
     box = Letterbox.fit(H, W, config.mgn.image_size)
-    predictor = MGNGraspPredictor(PeakAt(*map(round, box.to_input(70, 50)), k=0), config)
+    predictor = MGNGraspPredictor(PeakAt(*map(round, box.to_input(70, 50)), k=0), config, pick="argmax")
     mask = np.zeros((H, W), bool)
     mask[30:70, 40:100] = True
     grasp = predictor.predict(_frame(hole_at=(70, 50)), Grounding(mask=mask))
@@ -174,10 +175,48 @@ def test_mirror_averaging_grounds_the_mirrored_pass_with_the_mirrored_words():
     config = preset_config("tiny", "rga", image_size=64)
     tokenizer = load_tokenizer(config.text)
     grounder = OGRGGrounder(SideFromText(tokenizer), tokenizer, config)
-    assert grounder.mirror  # on for RGA; off for RGS, whose grasp maps come from the first view only
+    assert grounder.views == "flips"  # for RGA; none for RGS, whose grasp maps come from the first view only
     rgs = preset_config("tiny", "rgs", image_size=64)
-    assert not OGRGGrounder(RedIsTheTarget("rgs"), tokenizer, rgs).mirror
+    assert OGRGGrounder(RedIsTheTarget("rgs"), tokenizer, rgs).views == "none"
     g = grounder.ground(_frame(), "the left one")
     np.testing.assert_allclose(g.score[:, : W // 2 - 2], 1.0, atol=1e-3)
     np.testing.assert_allclose(g.score[:, W // 2 + 2 :], 0.0, atol=1e-3)
     assert g.mask[:, : W // 2 - 2].all() and not g.mask[:, W // 2 + 2 :].any()
+
+
+def test_upside_down_instruction_swaps_only_the_vertical_words():
+    assert upside_down_instruction("pick up the apple above the block") == "pick up the apple below the block"
+    assert upside_down_instruction("the uppermost cup in the bottom row") == "the lowermost cup in the top row"
+    assert upside_down_instruction("the X to the upper left of the Y, under the Z") == \
+        "the X to the lower left of the Y, above the Z"
+    assert upside_down_instruction("the bottle at the middle right") == "the bottle at the middle right"
+
+
+class QuadrantFromText(nn.Module):
+    """A stand-in OGRG that masks the image quadrant its instruction names ("top"/"bottom", "left"/"right")."""
+
+    def __init__(self, tokenizer):
+        super().__init__()
+        self.left, self.top = tokenizer.convert_tokens_to_ids(["left", "top"])
+
+    def forward(self, image, depth, ids, attn):
+        s = image.shape[-1]
+        out = torch.full((image.shape[0], 1, s, s), -10.0)
+        for b in range(image.shape[0]):
+            rows = slice(0, s // 2) if bool((ids[b] == self.top).any()) else slice(s // 2, s)
+            cols = slice(0, s // 2) if bool((ids[b] == self.left).any()) else slice(s // 2, s)
+            out[b, :, rows, cols] = 10.0
+        return {"mask": out}
+
+
+def test_flipped_views_are_grounded_with_the_flipped_words_and_flipped_back():
+    """All four views must agree on "the top left one": a wrong swap or flip would leave 0.75 or less there."""
+    config = preset_config("tiny", "rga", image_size=64)
+    tokenizer = load_tokenizer(config.text)
+    grounder = OGRGGrounder(QuadrantFromText(tokenizer), tokenizer, config)
+    assert grounder.views == "flips"
+    g = grounder.ground(_frame(), "the top left one")
+    np.testing.assert_allclose(g.score[: H // 2 - 2, : W // 2 - 2], 1.0, atol=1e-3)
+    assert g.score[H // 2 + 2 :].max() < 1e-3 and g.score[:, W // 2 + 2 :].max() < 1e-3
+    grounder.views = "none"  # one view: the same answer, from the frame alone
+    assert grounder.ground(_frame(), "the bottom right one").score[H // 2 + 2 :, W // 2 + 2 :].min() > 0.999

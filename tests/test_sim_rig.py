@@ -113,6 +113,29 @@ def test_segmentation_marks_each_object_with_its_instance_id(sim_world):
     assert (r.body == sim_world.table_id).any()
 
 
+def test_a_case_starts_from_the_same_scene_whatever_the_last_one_left():
+    """An arm left low over the table (a blocked grasp) must not push the next case's objects as they settle."""
+    from ogrg_robot.motion.kinematics import ArmKinematics
+    from ogrg_robot.motion.limits import limits_for
+
+    spec = SceneSpec(objects=FEW_OBJECTS, seed=3, drop_height=0.1, background=5)
+    kinematics = ArmKinematics()
+    T_low = kinematics.fk(np.asarray(PANDA_HOME_Q))
+    T_low[:3, 3] = [0.50, 0.12, 0.04]  # the hand just above the apple
+    q_low = kinematics.ik(T_low, np.asarray(PANDA_HOME_Q), limits_for("panda")).q
+    with SimWorld() as world:
+        world.start_case(spec, PANDA_HOME_Q)
+        first = np.array([o.position for o in world.objects()])
+        world.reset_robot(q_low, finger_opening=0.0)
+        world.start_case(spec, PANDA_HOME_Q)
+        np.testing.assert_allclose([o.position for o in world.objects()], first, atol=1e-9)
+        np.testing.assert_allclose(world.arm_q(), PANDA_HOME_Q, atol=1e-4)  # held there (it sags a little)
+        world.reset_robot(q_low, finger_opening=0.0)
+        world.load_scene(spec)  # what a case got before: the arm where the last one stopped
+        moved = np.array([o.position for o in world.objects()])
+        assert np.abs(moved - first).max() > 0.005
+
+
 def test_load_scene_is_deterministic_for_a_seed():
     spec = SceneSpec(objects=FEW_OBJECTS, seed=3, drop_height=0.1, background=5)
     with SimWorld() as a, SimWorld() as b:

@@ -29,6 +29,7 @@ GRAVITY = -9.81
 ARM_JOINT_NAMES = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINT_NAMES = ("panda_finger_joint1", "panda_finger_joint2")
 FINGER_LINK_NAMES = ("panda_leftfinger", "panda_rightfinger")
+FINGER_OPEN = 0.04  # m per finger: the hand fully open
 # Panda joint torque limits (Franka datasheet), N m.
 ARM_MAX_TORQUE = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 
@@ -100,10 +101,10 @@ class SimWorld:
             )
         # Start with the fingers open and every motor holding its joint where it is.
         for j in self.finger_joints:
-            p.resetJointState(self.robot_id, j, 0.04, 0.0, physicsClientId=c)
+            p.resetJointState(self.robot_id, j, FINGER_OPEN, 0.0, physicsClientId=c)
         self.hold_arm(self.arm_q())
         p.setJointMotorControlArray(
-            self.robot_id, self.finger_joints, p.POSITION_CONTROL, targetPositions=[0.04, 0.04],
+            self.robot_id, self.finger_joints, p.POSITION_CONTROL, targetPositions=[FINGER_OPEN, FINGER_OPEN],
             forces=[20.0, 20.0], physicsClientId=c,
         )
 
@@ -225,11 +226,19 @@ class SimWorld:
             self._p.removeBody(placed.body_id, physicsClientId=self.client)
         self._placed = []
 
+    def start_case(self, spec: SceneSpec, q7) -> list[int]:
+        """Home the arm to ``q7`` with the fingers open, then load ``spec``: a trial or grasp attempt in a row
+        starts from the same scene whatever the last one left (an arm stopped low over the table, an
+        object in the hand would otherwise be in the way of the new objects as they fall and settle).
+        Open the gripper's driver first, so that its motors hold the fingers open too."""
+        self.reset_robot(q7, finger_opening=FINGER_OPEN)
+        return self.load_scene(spec)
+
     def load_scene(self, spec: SceneSpec) -> list[int]:
         """Replace the scene's objects with ``spec``'s and let them settle; returns their body ids.
 
-        Deterministic for a given spec: the only randomness (orientations when dropped)
-        comes from ``spec.seed``. The robot stays where it is.
+        Deterministic for a given spec and robot pose: the only randomness (orientations when
+        dropped) comes from ``spec.seed``. The robot stays where it is (``start_case`` homes it first).
         """
         self.clear_scene()
         self.set_background(spec.background)

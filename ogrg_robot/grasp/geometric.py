@@ -73,7 +73,7 @@ class GeometricGraspPredictor:
         pts = np.column_stack([us, vs]).astype(np.float64)
         centroid = pts.mean(axis=0)
         start = pts[int(np.argmin(((pts - centroid) ** 2).sum(axis=1)))]
-        obj = _ObjectPoints(frame, mask)
+        obj = ObjectPoints(frame, mask)
         if len(obj.pixels) == 0:
             return None  # no valid depth on the object
         minor, spread_ratio = _minor_axis(pts)
@@ -91,9 +91,8 @@ class GeometricGraspPredictor:
             return None
         if self.hand is None:
             return candidates[0]
-        cloud = _neighbour_cloud(frame, mask, candidates[0], self.hand)
-        cloud = cloud[cloud[:, 2] > self.table_z + TABLE_TOLERANCE]  # the table is no obstacle
-        blocked = [self._blocked(g, frame, cloud, obj.points) for g in candidates]
+        cloud = neighbour_cloud(frame, mask, self.hand, self.table_z, around=candidates[0])
+        blocked = [hand_collisions(g, frame, cloud, obj.points, self.hand, self.table_z) for g in candidates]
         return candidates[int(np.argmin(blocked))]  # argmin: the first (most direct) among the free
 
     def _starts_along(self, frame: RGBDFrame, mask: np.ndarray, pts: np.ndarray, start: np.ndarray,
@@ -110,7 +109,7 @@ class GeometricGraspPredictor:
                 starts[shift] = pts[i]
         return starts
 
-    def _grasp_along(self, frame: RGBDFrame, mask: np.ndarray, obj: "_ObjectPoints", start: np.ndarray,
+    def _grasp_along(self, frame: RGBDFrame, mask: np.ndarray, obj: "ObjectPoints", start: np.ndarray,
                      angle: float) -> PixelGrasp | None:
         """The grasp closing along image ``angle`` across the object near ``start``; None if too wide.
 
@@ -139,30 +138,8 @@ class GeometricGraspPredictor:
         return PixelGrasp(u=float(u), v=float(v), angle=folded, width=min(extent + self.margin, self.max_width),
                           depth=depth)
 
-    def _blocked(self, grasp: PixelGrasp, frame: RGBDFrame, cloud: np.ndarray, object_points: np.ndarray) -> int:
-        """How many points the open fingers or the hand would meet going down to ``grasp``.
 
-        The fingers must land beside the object itself too; the hand passes over it.
-        """
-        h = self.hand
-        T = grasp_pose_in_base(grasp, frame.intrinsics, frame.T_base_camera, table_z=self.table_z)
-        c = CLEARANCE
-
-        def tool(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            p = (points - T[:3, 3]) @ T[:3, :3]
-            return np.abs(p[:, 0]), np.abs(p[:, 1]), p[:, 2]
-
-        def fingers(x, y, z) -> np.ndarray:
-            return (x <= h.finger_half_width + c) & (y >= h.finger_inner - c) & (y <= h.finger_outer + c) \
-                & (z <= h.fingertip_depth + c)
-
-        x, y, z = tool(cloud)
-        under_hand = (x <= h.hand_half_width + c) & (y <= h.hand_half_length + c) & (z <= -h.hand_height + c)
-        count = int(np.count_nonzero(fingers(x, y, z) | under_hand))
-        return count + int(np.count_nonzero(fingers(*tool(object_points))))
-
-
-class _ObjectPoints:
+class ObjectPoints:
     """The object's pixels with a valid depth, and their points in the base frame."""
 
     def __init__(self, frame: RGBDFrame, mask: np.ndarray) -> None:
@@ -188,17 +165,50 @@ def _minor_axis(pts: np.ndarray) -> tuple[np.ndarray, float]:
     return eigvecs[:, 0], ratio
 
 
-def _neighbour_cloud(frame: RGBDFrame, mask: np.ndarray, grasp: PixelGrasp, hand: HandGeometry) -> np.ndarray:
-    """Base-frame points of everything but the object, within the hand's reach of the grasp centre."""
+def neighbour_cloud(frame: RGBDFrame, mask: np.ndarray, hand: HandGeometry = PANDA_HAND, table_z: float = 0.0,
+                    around: PixelGrasp | None = None) -> np.ndarray:
+    """Base-frame points of everything but the object and the table, within the hand's reach of the
+    grasp centre ``around`` (of any mask pixel when None)."""
     intr = frame.intrinsics
-    reach_px = (math.hypot(hand.hand_half_length, hand.hand_half_width) + 0.02) * max(intr.fx, intr.fy) / grasp.depth
+    vs, us = np.nonzero(mask)
+    if around is not None:
+        us, vs = np.array([around.u]), np.array([around.v])
+    valid = frame.depth[mask & np.isfinite(frame.depth) & (frame.depth > 0)]
+    near = around.depth if around is not None else (float(valid.min()) if valid.size else 0.5)
+    reach_px = (math.hypot(hand.hand_half_length, hand.hand_half_width) + 0.02) * max(intr.fx, intr.fy) / near
     h, w = mask.shape
-    u0, u1 = max(0, int(grasp.u - reach_px)), min(w, int(grasp.u + reach_px) + 1)
-    v0, v1 = max(0, int(grasp.v - reach_px)), min(h, int(grasp.v + reach_px) + 1)
+    u0, u1 = max(0, int(us.min() - reach_px)), min(w, int(us.max() + reach_px) + 1)
+    v0, v1 = max(0, int(vs.min() - reach_px)), min(h, int(vs.max() + reach_px) + 1)
     z = frame.depth[v0:v1, u0:u1].astype(np.float64)
     keep = np.isfinite(z) & (z > 0) & ~mask[v0:v1, u0:u1]
     vv, uu = np.nonzero(keep)
-    return _to_base(frame, (uu + u0).astype(np.float64), (vv + v0).astype(np.float64), z[keep])
+    cloud = _to_base(frame, (uu + u0).astype(np.float64), (vv + v0).astype(np.float64), z[keep])
+    return cloud[cloud[:, 2] > table_z + TABLE_TOLERANCE]  # the table is no obstacle
+
+
+def hand_collisions(grasp: PixelGrasp, frame: RGBDFrame, cloud: np.ndarray, object_points: np.ndarray,
+                    hand: HandGeometry = PANDA_HAND, table_z: float = 0.0) -> int:
+    """How many points the open fingers or the hand would meet going down to ``grasp`` (0: a free way down).
+
+    ``cloud``: the neighbours' points (neighbour_cloud); the fingers must land beside the object
+    itself too (``object_points``), while the hand passes over it.
+    """
+    h = hand
+    T = grasp_pose_in_base(grasp, frame.intrinsics, frame.T_base_camera, table_z=table_z)
+    c = CLEARANCE
+
+    def tool(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        p = (points - T[:3, 3]) @ T[:3, :3]
+        return np.abs(p[:, 0]), np.abs(p[:, 1]), p[:, 2]
+
+    def fingers(x, y, z) -> np.ndarray:
+        return (x <= h.finger_half_width + c) & (y >= h.finger_inner - c) & (y <= h.finger_outer + c) \
+            & (z <= h.fingertip_depth + c)
+
+    x, y, z = tool(cloud)
+    under_hand = (x <= h.hand_half_width + c) & (y <= h.hand_half_length + c) & (z <= -h.hand_height + c)
+    count = int(np.count_nonzero(fingers(x, y, z) | under_hand))
+    return count + int(np.count_nonzero(fingers(*tool(object_points))))
 
 
 def _surface_depth(depth: np.ndarray, mask: np.ndarray, u: int, v: int) -> float | None:

@@ -1,7 +1,8 @@
 """Adapters from the models to the robot side's protocols (``ogrg_robot.perception``).
 
-``OGRGGrounder.ground(frame, instruction) -> Grounding``: letterbox the frame, run OGRG (``mirror``:
-averaged with its run on the mirrored image and instruction), threshold the mask probability
+``OGRGGrounder.ground(frame, instruction) -> Grounding``: letterbox the frame, run OGRG (``views``:
+averaged with its runs on the flipped images with the instruction's words flipped to match, see
+VIEWS), threshold the mask probability
 (config.mask_threshold), keep its connected region with the most
 probability (``one_region``: an instruction names one object, so a mask split over several
 candidates is narrowed to the likeliest) and map it back to the frame. An RGS
@@ -11,10 +12,15 @@ model also fills ``Grounding.maps`` at the frame's size:
                image x axis as seen in the image (PixelGrasp's convention), = atan2(sin2, cos2) / 2
     "width_px" gripper opening in frame pixels
 
-``MGNGraspPredictor.predict(frame, grounding) -> PixelGrasp | None``: the argmax of the MGN
-affordances A over the grounding mask; angle = k * 30 degrees; depth from the frame at that
-pixel, else the median of valid depths nearby, else in the mask; width = the fixed opening l*
-(config.mgn.opening_width). ``maps={"affordance": A}`` with A (N, H, W) at the frame's size.
+``MGNGraspPredictor.predict(frame, grounding) -> PixelGrasp | None``: the grasp of the MGN
+affordances A (pixel and rotation k; angle = k * 30 degrees) picked by ``pick``:
+    "checked"  (default) the best-scoring of up to CANDIDATES distinct grasps on the mask's
+               interior (INTERIOR_M inside its edge, or INTERIOR_SHARE of the deepest pixel's
+               distance on a narrower object) whose open hand meets nothing on the way down
+               (the geometric baseline's check on the depth image); if none is free, the least blocked
+    "argmax"   the paper's rule: the argmax over the whole mask
+Depth from the frame at that pixel, else the median of valid depths nearby, else in the mask; width =
+the fixed opening l* (config.mgn.opening_width). ``maps={"affordance": A}`` with A (N, H, W) at the frame's size.
 """
 
 from __future__ import annotations
@@ -46,10 +52,11 @@ class OGRGGrounder:
         # training vocabulary): a network always returns some mask, so it must be refused before.
         self.check_instruction = check_instruction
         self.one_region = True  # False: the thresholded mask as the network gives it (`ogrg eval --all-regions`)
-        # Also ground the mirrored image with "left" and "right" swapped, and average the two mask
-        # probabilities: a test-time augmentation that costs a second image in the batch (`ogrg eval --no-mirror`).
-        # Off for RGS: its grasp maps come from the first view only, and its grounding measured worse with it.
-        self.mirror = config.task == "rga"
+        # Also ground the flipped images with the instruction's sides swapped to match, and average the
+        # mask probabilities: a test-time augmentation that costs an image per view in the batch
+        # (`ogrg eval --views`). None for RGS: its grasp maps come from the first view only, and its
+        # grounding measured worse with the mirrored view.
+        self.views = "flips" if config.task == "rga" else "none"
 
     @torch.inference_mode()
     def ground(self, frame: RGBDFrame, instruction: str) -> Grounding:
@@ -57,14 +64,14 @@ class OGRGGrounder:
             self.check_instruction(instruction)
         cfg = self.config
         depth = frame.depth if cfg.use_depth else None
-        inputs = [prepare_frame(frame.rgb, depth, cfg.image_size)]
-        texts = [instruction]
-        # The frame itself is mirrored, before letterboxing, so the depth's nearest-neighbour downsampling reads
-        # the other pixel of each pair: the second view differs a little more from the first.
-        if self.mirror:
-            inputs.append(prepare_frame(frame.rgb[:, ::-1].copy(), None if depth is None else depth[:, ::-1].copy(),
-                                        cfg.image_size))
-            texts.append(mirrored_instruction(instruction))
+        views = VIEWS[self.views]
+        inputs, texts = [], []
+        for view in views:
+            # The frame itself is flipped, before letterboxing, so the depth's nearest-neighbour downsampling
+            # reads other pixels: the views differ a little more from each other.
+            rgb, d = flipped(frame.rgb, view), None if depth is None else flipped(depth, view)
+            inputs.append(prepare_frame(rgb, d, cfg.image_size))
+            texts.append(flipped_instruction(instruction, view))
         ids, attn = tokenize(self.tokenizer, texts, cfg.max_tokens, pad_to_max=False)
         out = self.model(
             torch.stack([x.image for x in inputs]).to(self.device),
@@ -74,10 +81,9 @@ class OGRGGrounder:
         )
         x = inputs[0]
         logits = {k: v[0, 0].float().cpu().numpy() for k, v in out.items()}
-        score = np.clip(unletterbox(expit(logits["mask"]), x.box), 0.0, 1.0)
-        if self.mirror:
-            mirrored = unletterbox(expit(out["mask"][1, 0].float().cpu().numpy()), inputs[1].box)[:, ::-1]
-            score = 0.5 * (score + np.clip(mirrored, 0.0, 1.0))
+        probability = expit(out["mask"][:, 0].float().cpu().numpy())
+        score = np.mean([flipped(np.clip(unletterbox(p, view_input.box), 0.0, 1.0), view)  # flipped back
+                         for p, view_input, view in zip(probability, inputs, views)], axis=0)
         maps: dict[str, np.ndarray] = {}
         if cfg.task == "rgs":
             maps["quality"] = np.clip(unletterbox(logits["quality"], x.box), 0.0, 1.0)
@@ -91,7 +97,15 @@ class OGRGGrounder:
         return Grounding(mask=mask, score=score.astype(np.float32), maps=maps)
 
 
+# Test-time views: "h" mirrors the image left-right, "v" turns it upside down (top-down camera:
+# both are scenes the model could have seen). Chosen on the validation scenes: 84.98 avg oIoU with
+# "mirror", 85.93 with "flips".
+VIEWS = {"none": ("",), "mirror": ("", "h"), "flips": ("", "h", "v", "hv")}
 _SIDE = re.compile(r"\b(left|right)(most)?\b", re.IGNORECASE)
+_UPSIDE_DOWN = {"top": "bottom", "bottom": "top", "upper": "lower", "lower": "upper", "topmost": "bottommost",
+                "bottommost": "topmost", "uppermost": "lowermost", "lowermost": "uppermost", "above": "below",
+                "below": "above", "under": "above", "beneath": "above", "underneath": "above"}
+_VERTICAL = re.compile(r"\b(" + "|".join(_UPSIDE_DOWN) + r")\b", re.IGNORECASE)
 
 
 def mirrored_instruction(text: str) -> str:
@@ -100,6 +114,26 @@ def mirrored_instruction(text: str) -> str:
         side = "right" if m.group(1).lower() == "left" else "left"
         return side + (m.group(2) or "")
     return _SIDE.sub(swap, text)
+
+
+def upside_down_instruction(text: str) -> str:
+    """The instruction for the upside-down image: top and bottom, above and below... swapped ("pick up" stays)."""
+    return _VERTICAL.sub(lambda m: _UPSIDE_DOWN[m.group(1).lower()], text)
+
+
+def flipped_instruction(text: str, view: str) -> str:
+    if "h" in view:
+        text = mirrored_instruction(text)
+    return upside_down_instruction(text) if "v" in view else text
+
+
+def flipped(image: np.ndarray, view: str) -> np.ndarray:
+    """``image`` (H, W, ...) flipped as ``view`` says; flipping twice gives it back."""
+    if "h" in view:
+        image = image[:, ::-1]
+    if "v" in view:
+        image = image[::-1]
+    return np.ascontiguousarray(image)
 
 
 def likeliest_region(mask: np.ndarray, score: np.ndarray) -> np.ndarray:
@@ -126,13 +160,28 @@ def _depth_at(depth: np.ndarray, u: int, v: int, mask: np.ndarray, radius: int =
     return float(np.median(ok)) if ok.size else None
 
 
+# The "checked" pick (chosen on validation cases of the grasp protocol, seed 2000, oracle masks):
+# the plain argmax often lands near the mask's edge (the grasp slips off) or closes the open
+# fingers onto a neighbour or the object's own top (the arm is blocked on the way down).
+INTERIOR_M = 0.02  # m: grasp centres at least this far inside the mask's edge...
+INTERIOR_SHARE = 0.7  # ...or, on a narrower object, this share of its deepest pixel's distance
+CANDIDATES = 20  # grasps checked for a free way down, best affordance first
+CANDIDATE_SPACING_PX = 4  # two candidates of one rotation are at least this far apart (L1)
+PICKS = ("checked", "argmax")
+
+
 class MGNGraspPredictor:
     name = "mgn"
 
-    def __init__(self, model, config: OGRGConfig, device: str | torch.device = "cpu"):
+    def __init__(self, model, config: OGRGConfig, device: str | torch.device = "cpu", pick: str = "checked"):
+        if pick not in PICKS:
+            raise ValueError(f"unknown MGN pick '{pick}'; choose one of {', '.join(PICKS)}")
         self.model = model.to(device).eval()
         self.config = config
         self.device = torch.device(device)
+        self.pick = pick
+        self.table_z = 0.0  # the table's height in the base frame: the collision check ignores it
+        self.name = "mgn" if pick == "checked" else f"mgn-{pick}"  # reports tell the two apart
 
     @torch.inference_mode()
     def affordances(self, frame: RGBDFrame, mask: np.ndarray) -> np.ndarray:
@@ -151,19 +200,65 @@ class MGNGraspPredictor:
         if not mask.any():
             return None
         a = self.affordances(frame, mask)
-        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-        v0, u0 = rows[0], cols[0]  # search the mask's bounding box only
-        window = (slice(v0, rows[-1] + 1), slice(u0, cols[-1] + 1))
-        masked = np.where(mask[window][None], a[(slice(None), *window)], -1.0)
-        k, v, u = np.unravel_index(int(np.argmax(masked)), masked.shape)
-        v, u = v + v0, u + u0
-        z = _depth_at(np.asarray(frame.depth, dtype=np.float32), int(u), int(v), mask)
-        if z is None:
-            return None  # no valid depth anywhere on the object: no grasp can be placed
-        return PixelGrasp(
-            u=float(u), v=float(v), angle=float(k) * self.config.mgn.angle_step,
-            width=self.config.mgn.opening_width, depth=z, quality=float(a[k, v, u]), maps={"affordance": a},
-        )
+        depth = np.asarray(frame.depth, dtype=np.float32)
+        if self.pick == "argmax":
+            candidates = ranked_grasps(a, mask, 1)
+        else:
+            candidates = ranked_grasps(a, mask_interior(mask, depth, frame.intrinsics.fx), CANDIDATES)
+        grasps = []
+        for k, v, u in candidates:
+            z = _depth_at(depth, u, v, mask)
+            if z is None:
+                return None  # no valid depth anywhere on the object: no grasp can be placed
+            grasps.append(PixelGrasp(u=float(u), v=float(v), angle=float(k) * self.config.mgn.angle_step,
+                                     width=self.config.mgn.opening_width, depth=z, quality=float(a[k, v, u]),
+                                     maps={"affordance": a}))
+        if len(grasps) <= 1:
+            return grasps[0] if grasps else None
+        return first_free(grasps, frame, mask, self.table_z)
+
+
+def mask_interior(mask: np.ndarray, depth: np.ndarray, fx: float) -> np.ndarray:
+    """The mask's pixels at least INTERIOR_M inside its edge (INTERIOR_SHARE of the deepest one's distance at most)."""
+    inside = ndimage.distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1]  # the image border is an edge too
+    valid = depth[mask & np.isfinite(depth) & (depth > 0)]
+    z = float(np.median(valid)) if valid.size else 1.0
+    return inside >= min(INTERIOR_M * fx / z, INTERIOR_SHARE * float(inside.max()))
+
+
+def ranked_grasps(a: np.ndarray, region: np.ndarray, count: int,
+                  spacing: int = CANDIDATE_SPACING_PX) -> list[tuple[int, int, int]]:
+    """Up to ``count`` (k, v, u) with the highest affordance in ``region``, best first, spaced apart per rotation."""
+    rows, cols = np.flatnonzero(region.any(axis=1)), np.flatnonzero(region.any(axis=0))
+    if len(rows) == 0:
+        return []
+    v0, u0 = rows[0], cols[0]  # search the region's bounding box only
+    window = (slice(v0, rows[-1] + 1), slice(u0, cols[-1] + 1))
+    scores = np.where(region[window][None], a[(slice(None), *window)], -1.0).ravel()
+    shape = (a.shape[0], rows[-1] + 1 - v0, cols[-1] + 1 - u0)
+    top = np.argpartition(scores, -min(len(scores), 50 * count))[-50 * count:]
+    picked: list[tuple[int, int, int]] = []
+    for i in top[np.argsort(scores[top])[::-1]]:
+        if scores[i] < 0 or len(picked) == count:
+            break
+        k, v, u = (int(c) for c in np.unravel_index(int(i), shape))
+        if all(k != k2 or abs(v - v2) + abs(u - u2) >= spacing for k2, v2, u2 in picked):
+            picked.append((k, v, u))
+    return [(k, v + int(v0), u + int(u0)) for k, v, u in picked]
+
+
+def first_free(grasps: list[PixelGrasp], frame: RGBDFrame, mask: np.ndarray, table_z: float = 0.0) -> PixelGrasp:
+    """The first grasp whose open hand meets nothing going down (the geometric check); else the least blocked."""
+    from ogrg_robot.grasp.geometric import PANDA_HAND, ObjectPoints, hand_collisions, neighbour_cloud
+
+    cloud = neighbour_cloud(frame, mask, PANDA_HAND, table_z)
+    object_points = ObjectPoints(frame, mask).points
+    blocked = []
+    for g in grasps:
+        blocked.append(hand_collisions(g, frame, cloud, object_points, PANDA_HAND, table_z))
+        if blocked[-1] == 0:
+            return g
+    return grasps[int(np.argmin(blocked))]
 
 
 def load_grounder(path: str | Path, device: str | torch.device = "cpu", expect: str | None = None) -> OGRGGrounder:
@@ -176,10 +271,10 @@ def load_grounder(path: str | Path, device: str | torch.device = "cpu", expect: 
 
 
 def load_predictor(
-    path: str | Path, device: str | torch.device = "cpu", expect: str | None = None
+    path: str | Path, device: str | torch.device = "cpu", expect: str | None = None, pick: str = "checked"
 ) -> MGNGraspPredictor:
-    """An MGNGraspPredictor from a checkpoint holding an MGN."""
+    """An MGNGraspPredictor from a checkpoint holding an MGN (``pick``: see MGNGraspPredictor)."""
     from ogrg_robot.model.checkpoint import load_mgn
 
     model, config = load_mgn(path, expect=expect, device=device)
-    return MGNGraspPredictor(model, config, device=device)
+    return MGNGraspPredictor(model, config, device=device, pick=pick)

@@ -195,9 +195,8 @@ class SceneCollector:
     def _load(self, spec):
         from ogrg_robot.rig import PANDA_HOME_Q
 
-        self.world.load_scene(spec)
-        self.world.reset_robot(np.asarray(PANDA_HOME_Q))
         self.rig.gripper.open()
+        self.world.start_case(spec, np.asarray(PANDA_HOME_Q))  # the arm out of the way while the objects settle
         return self.rig.camera.capture(), self.rig.truth.objects()
 
     def _grasp_attempts(self, spec, frame, objects, rng) -> list[list[float]]:
