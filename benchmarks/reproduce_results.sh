@@ -112,15 +112,13 @@ done
 P="$OGRG eval --protocol paper --grasp mgn --workers 2"
 $P --cases 1600 --grounder model --json runs/eval-paper-shipped-checked.json
 $P --cases 1600 --grounder model --mgn-pick argmax --json runs/eval-paper-shipped-argmax-flips.json
-# the inference shipped before (two views, argmax), in one process and in two, as measured then
-$OGRG eval --protocol paper --cases 1600 --grounder model --grasp mgn --views mirror --mgn-pick argmax \
-  --json runs/eval-paper-shipped.json
+# the inference shipped before (two views, argmax)
 $P --cases 1600 --grounder model --views mirror --mgn-pick argmax --json runs/eval-paper-shipped-w2.json
 # the MGN pick and the views, chosen on other cases (validation seed 2000): checked against argmax, flips against mirror
 $P --cases 600 --seed 2000 --grounder model --json runs/eval-val-paper-checked.json
 $P --cases 600 --seed 2000 --grounder model --views mirror --json runs/eval-val-paper-checked-mirror.json
 $P --cases 600 --seed 2000 --grounder model --views mirror --mgn-pick argmax --json runs/eval-val-paper-argmax-mirror.json
-for t in 0.4 0.5; do  # the mask threshold on those cases (one process, two views, argmax, as measured then)
+for t in 0.4 0.5; do  # the mask threshold on those cases (one process, two views, argmax; measured before start_case)
   $OGRG eval --protocol paper --cases 600 --seed 2000 --grounder model --grasp mgn --mask-threshold $t --views mirror \
     --mgn-pick argmax --json runs/eval-val-paper-t$t.json
 done
@@ -129,9 +127,10 @@ $P --cases "$CASES" --grounder model --checkpoint runs/export/tiny-nodepth-pos-r
   --json runs/eval-paper-nodepth-checked.json
 $P --cases "$CASES" --grounder oracle --json runs/eval-paper-oracle-mgn-checked.json
 $P --cases "$CASES" --grounder oracle --mgn-pick argmax --json runs/eval-paper-oracle-mgn.json
-$OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp geometric --json runs/eval-paper-oracle-geometric.json
-$OGRG eval --protocol mixed --cases 100 --grounder oracle --grasp geometric --json runs/eval-oracle-mixed.json
+$OGRG eval --protocol paper --cases "$CASES" --grounder oracle --grasp geometric --workers 2 \
+  --json runs/eval-paper-oracle-geometric.json
+$OGRG eval --protocol mixed --cases 100 --grounder oracle --grasp geometric --workers 2 --json runs/eval-oracle-mixed.json
 # RGS in the loop against RGA + MGN on the same 60 mixed scenes
-$OGRG eval --protocol mixed --cases 60 --grasp rgs --json runs/eval-mixed-rgs-shipped.json
-$OGRG eval --protocol mixed --cases 60 --grasp rgs --views mirror --json runs/eval-mixed-rgs-mirror.json  # why it is off
+$OGRG eval --protocol mixed --cases 60 --grasp rgs --workers 2 --json runs/eval-mixed-rgs-shipped.json
+$OGRG eval --protocol mixed --cases 60 --grasp rgs --views mirror --workers 2 --json runs/eval-mixed-rgs-mirror.json  # why it is off
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --workers 2 --json runs/eval-mixed-mgn-checked.json
