@@ -55,12 +55,25 @@ for depth in "" "-nodepth"; do
 done
 wait
 
-# 3. The MGN on every executed grasp attempt (single-pixel, single-rotation labels). About 3.5 epochs:
+# 3. The MGN on every executed grasp attempt (single-pixel, single-rotation labels). The shipped MGN was trained on
+#    `train` and `train-grasps` as collected before the start_case fix; collected again now, their grasp attempts
+#    (and the frames of scenes after one) differ, as `train-v2` / `train-grasps-v2` below do. About 3.5 epochs:
 #    3000 steps (14 epochs) overfit and grasped less (73.6% with oracle masks against 89.3%).
 $OGRG train --task mgn --data runs/data/train --data runs/data/train-grasps --preset tiny --out runs/train/tiny-mgn-3 \
   --steps 700 --batch-size 32 --lr 1e-3 --threads 2 --export runs/export/tiny-mgn.safetensors
 # (the overfit one: the same with --steps 3000 --out runs/train/tiny-mgn-2 --export runs/export/tiny-mgn-2.safetensors,
 #  then `eval --protocol paper --cases 300 --grounder oracle --grasp mgn --mgn-checkpoint runs/export/tiny-mgn-2.safetensors`)
+
+#    Tried, not shipped: the same MGN on grasp attempts re-collected after the start_case fix (same seeds), 700 and
+#    1500 steps, then the validation check of step 5 with --mgn-checkpoint runs/export/tiny-mgn-{5,6}.safetensors.
+$OGRG collect --out runs/data/train-v2 --scenes 1200 --seed 0 --grasps-per-scene 3 --repeated-target-share 0 --workers 2
+$OGRG collect --out runs/data/train-grasps-v2 --scenes 700 --seed 3 --grasps-per-scene 4 --protocol-share 0.5 --workers 2
+for steps in 700 1500; do
+  run=$([ $steps = 700 ] && echo 5 || echo 6)
+  $OGRG train --task mgn --data runs/data/train-v2 --data runs/data/train-grasps-v2 --preset tiny \
+    --out runs/train/tiny-mgn-$run --steps $steps --batch-size 32 --lr 1e-3 --threads 2 \
+    --export runs/export/tiny-mgn-$run.safetensors
+done
 
 # 4. RGS on the simulated OCID-VLG-layout fixture, fine-tuned from the grounding model.
 $OGRG rgs fixture --out runs/rgs-fixture --scenes 150 --attempts-per-target 4
@@ -86,6 +99,12 @@ $V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold 0.4 --
 $OGRG eval --protocol paper --cases 360 --seed 2000 --grounder oracle --grasp mgn --workers 2 --json runs/eval-val-oracle-checked.json
 $OGRG eval --protocol paper --cases 360 --seed 2000 --grounder oracle --grasp mgn --mgn-pick argmax --workers 2 \
   --json runs/eval-val-oracle-argmax.json
+for run in 5 6; do  # the MGNs retrained on re-collected attempts (tried, not shipped)
+  for pick in checked argmax; do
+    $OGRG eval --protocol paper --cases 360 --seed 2000 --grounder oracle --grasp mgn --mgn-pick $pick --workers 2 \
+      --mgn-checkpoint runs/export/tiny-mgn-$run.safetensors --json runs/eval-val-oracle-mgn$run-$pick.json
+  done
+done
 $OGRG model export runs/train/tiny-pos-rga ogrg_robot/weights/ogrg-tiny-rga.safetensors --mask-threshold 0.4
 $OGRG model export runs/train/tiny-nodepth-pos-rga runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors --mask-threshold 0.4
 cp runs/export/tiny-mgn.safetensors ogrg_robot/weights/mgn-tiny.safetensors
