@@ -88,13 +88,16 @@ $OGRG rgs eval --checkpoint runs/train/tiny-rgs/ogrg-rgs.safetensors --data runs
 #    against those two (flips scored best). The exports store the threshold with the weights.
 V="$OGRG eval --protocol grounding --scenes runs/data/val-spatial"
 for t in 0.3 0.4 0.5; do
-  $V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold $t --views mirror \
+  $V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold $t --views mirror --region-rule mass \
     --json runs/eval-val-tiny-pos-rga-17k-t$t.json
 done
-$V --checkpoint runs/export/tiny-ref-rga-8k.safetensors --mask-threshold 0.4 --views mirror \
+$V --checkpoint runs/export/tiny-ref-rga-8k.safetensors --mask-threshold 0.4 --views mirror --region-rule mass \
   --json runs/eval-val-tiny-ref-rga-8k.json
-$V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold 0.4 --views flips \
+$V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold 0.4 --views flips --region-rule mass \
   --json runs/eval-val-tiny-pos-rga-17k-flips.json
+#    The region rule with those views: mean (the surest region, scored best) against mass.
+$V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold 0.4 --region-rule mean \
+  --json runs/eval-val-tiny-pos-rga-17k-mean.json
 #    The MGN's pick on validation grasp cases with perfect masks: checked (the default) against argmax.
 $OGRG eval --protocol paper --cases 360 --seed 2000 --grounder oracle --grasp mgn --workers 2 --json runs/eval-val-oracle-checked.json
 $OGRG eval --protocol paper --cases 360 --seed 2000 --grounder oracle --grasp mgn --mgn-pick argmax --workers 2 \
@@ -114,32 +117,38 @@ cp runs/train/tiny-rgs/ogrg-rgs.json ogrg_robot/weights/ogrg-tiny-rgs.json
 
 # 6. Evaluation: grounding oIoU per kind, and grasp success on the paper's protocol.
 G="$OGRG eval --protocol grounding --scenes runs/data/test-spatial"
-# the shipped model (four flipped views, threshold 0.4, likeliest mask region) and each of those steps turned off
-$G --json runs/eval-grounding-shipped-flips.json
+# the shipped model (four flipped views, threshold 0.4, the surest mask region) and each of those steps changed
+$G --json runs/eval-grounding-shipped-mean.json
+$G --region-rule mass --json runs/eval-grounding-shipped-flips.json   # the region holding the most probability
 $G --views mirror --json runs/eval-grounding-shipped-mirror.json   # the shipped inference before (two views)
 $G --views none --json runs/eval-grounding-shipped-nomirror.json
 $G --all-regions --json runs/eval-grounding-shipped-all-flips.json
 # the same weights as shipped two versions ago (threshold 0.5, one view)
-$G --checkpoint runs/export/tiny-pos-rga-17k.safetensors --views none --json runs/eval-grounding-tiny-pos-rga-17k.json
+$G --checkpoint runs/export/tiny-pos-rga-17k.safetensors --views none --region-rule mass \
+  --json runs/eval-grounding-tiny-pos-rga-17k.json
 # the no-depth ablation with the same data, steps and inference; stage 5, tried and not shipped
 $G --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors --json runs/eval-grounding-nodepth-flips.json
-$G --checkpoint runs/export/tiny-ref-rga-8k.safetensors --mask-threshold 0.4 --views mirror --json runs/eval-grounding-ref-8k.json
+$G --checkpoint runs/export/tiny-ref-rga-8k.safetensors --mask-threshold 0.4 --views mirror --region-rule mass \
+  --json runs/eval-grounding-ref-8k.json
 # earlier stages as they were measured when they shipped (every region, one view, threshold 0.5)
 for run in tiny-pos-rga tiny-nodepth-pos-rga tiny-rga tiny-nodepth-rga; do
   $G --checkpoint runs/export/$run.safetensors --all-regions --views none --json runs/eval-grounding-$run-all.json
 done
 P="$OGRG eval --protocol paper --grasp mgn --workers 2"
 $P --cases 1600 --grounder model --json runs/eval-paper-shipped-checked.json
-$P --cases 1600 --grounder model --mgn-pick argmax --json runs/eval-paper-shipped-argmax-flips.json
-# the inference shipped before (two views, argmax)
-$P --cases 1600 --grounder model --views mirror --mgn-pick argmax --json runs/eval-paper-shipped-w2.json
-# the MGN pick and the views, chosen on other cases (validation seed 2000): checked against argmax, flips against mirror
-$P --cases 600 --seed 2000 --grounder model --json runs/eval-val-paper-checked.json
-$P --cases 600 --seed 2000 --grounder model --views mirror --json runs/eval-val-paper-checked-mirror.json
-$P --cases 600 --seed 2000 --grounder model --views mirror --mgn-pick argmax --json runs/eval-val-paper-argmax-mirror.json
+$P --cases 1600 --grounder model --region-rule mass --json runs/eval-paper-shipped-mass.json
+$P --cases 1600 --grounder model --region-rule mass --mgn-pick argmax --json runs/eval-paper-shipped-argmax-flips.json
+# the inference shipped before (two views, region by mass, argmax)
+$P --cases 1600 --grounder model --views mirror --region-rule mass --mgn-pick argmax --json runs/eval-paper-shipped-w2.json
+# the MGN pick and the views on other cases (validation seed 2000, region by mass as measured then): checked against
+# argmax, flips against mirror; then the shipped inference (region by mean)
+$P --cases 600 --seed 2000 --grounder model --region-rule mass --json runs/eval-val-paper-checked.json
+$P --cases 600 --seed 2000 --grounder model --region-rule mass --views mirror --json runs/eval-val-paper-checked-mirror.json
+$P --cases 600 --seed 2000 --grounder model --region-rule mass --views mirror --mgn-pick argmax \
+  --json runs/eval-val-paper-argmax-mirror.json
 for t in 0.4 0.5; do  # the mask threshold on those cases (one process, two views, argmax; measured before start_case)
   $OGRG eval --protocol paper --cases 600 --seed 2000 --grounder model --grasp mgn --mask-threshold $t --views mirror \
-    --mgn-pick argmax --json runs/eval-val-paper-t$t.json
+    --region-rule mass --mgn-pick argmax --json runs/eval-val-paper-t$t.json
 done
 CASES=${CASES:-300}
 $P --cases "$CASES" --grounder model --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors \
@@ -153,3 +162,4 @@ $OGRG eval --protocol mixed --cases 100 --grounder oracle --grasp geometric --wo
 $OGRG eval --protocol mixed --cases 60 --grasp rgs --workers 2 --json runs/eval-mixed-rgs-shipped.json
 $OGRG eval --protocol mixed --cases 60 --grasp rgs --views mirror --workers 2 --json runs/eval-mixed-rgs-mirror.json  # why it is off
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --workers 2 --json runs/eval-mixed-mgn-checked.json
+$OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --workers 2 --region-rule mass --json runs/eval-mixed-mgn-mass.json

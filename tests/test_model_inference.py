@@ -87,17 +87,20 @@ def test_grounder_maps_the_mask_back_to_the_frame(task):
         assert g.maps == {}
 
 
-def test_a_mask_split_over_objects_keeps_the_region_with_the_most_probability():
+def test_a_mask_split_over_objects_keeps_its_surest_region_or_the_one_with_the_most_probability():
     score = np.zeros((H, W), np.float32)
     score[10:20, 10:20] = 0.9  # small and sure: mass 90
-    score[50:70, 50:70] = 0.6  # larger, less sure: mass 240, the likelier object
+    score[50:70, 50:70] = 0.6  # larger, less sure: mass 240, the likelier object by mass
     score[70, 70] = 0.6  # touches the big region diagonally: part of it
     mask = score >= 0.5
-    kept = likeliest_region(mask, score)
+    kept = likeliest_region(mask, score, "mass")
     assert kept.sum() == 401 and kept[60, 60] and kept[70, 70] and not kept[15, 15]
     one = np.zeros((H, W), bool)
     one[5:9, 5:9] = True
     np.testing.assert_array_equal(likeliest_region(one, one.astype(np.float32)), one)
+    # By mean probability (the default), the small sure region wins.
+    surest = likeliest_region(mask, score)
+    assert surest.sum() == 100 and surest[15, 15] and not surest[60, 60]
 
 
 def test_argmax_pick_takes_the_best_grasp_in_the_mask_with_the_documented_angle():

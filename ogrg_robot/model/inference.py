@@ -3,9 +3,9 @@
 ``OGRGGrounder.ground(frame, instruction) -> Grounding``: letterbox the frame, run OGRG (``views``:
 averaged with its runs on the flipped images with the instruction's words flipped to match, see
 VIEWS), threshold the mask probability
-(config.mask_threshold), keep its connected region with the most
-probability (``one_region``: an instruction names one object, so a mask split over several
-candidates is narrowed to the likeliest) and map it back to the frame. An RGS
+(config.mask_threshold), keep its connected region with the highest mean
+probability (``one_region``, ``region_rule``: an instruction names one object, so a mask split over
+several candidates is narrowed to the likeliest) and map it back to the frame. An RGS
 model also fills ``Grounding.maps`` at the frame's size:
     "quality"  Q in [0, 1]
     "angle"    grasp closing direction, radians in (-pi/2, pi/2], counter-clockwise from the
@@ -52,6 +52,7 @@ class OGRGGrounder:
         # training vocabulary): a network always returns some mask, so it must be refused before.
         self.check_instruction = check_instruction
         self.one_region = True  # False: the thresholded mask as the network gives it (`ogrg eval --all-regions`)
+        self.region_rule = "mean"  # how the likeliest region is chosen: see REGION_RULES (`ogrg eval --region-rule`)
         # Also ground the flipped images with the instruction's sides swapped to match, and average the
         # mask probabilities: a test-time augmentation that costs an image per view in the batch
         # (`ogrg eval --views`). None for RGS: its grasp maps come from the first view only, and its
@@ -93,7 +94,7 @@ class OGRGGrounder:
             maps["width_px"] = width_in / x.box.scale
         mask = score >= cfg.mask_threshold
         if self.one_region:
-            mask = likeliest_region(mask, score)
+            mask = likeliest_region(mask, score, self.region_rule)
         return Grounding(mask=mask, score=score.astype(np.float32), maps=maps)
 
 
@@ -136,13 +137,19 @@ def flipped(image: np.ndarray, view: str) -> np.ndarray:
     return np.ascontiguousarray(image)
 
 
-def likeliest_region(mask: np.ndarray, score: np.ndarray) -> np.ndarray:
-    """The 8-connected region of ``mask`` holding the most ``score`` (the mask itself if it has one region)."""
+# "mean": the surest region on average (the default); "mass": the one holding the most probability, which
+# favours a large, half-sure region (a neighbour of the named object). On the validation scenes "mean" scored
+# 86.99 avg oIoU against 85.93, and named the Rel instructions' object in 85.5% against 82.4%.
+REGION_RULES = {"mean": ndimage.mean, "mass": ndimage.sum}
+
+
+def likeliest_region(mask: np.ndarray, score: np.ndarray, rule: str = "mean") -> np.ndarray:
+    """The 8-connected region of ``mask`` with the most ``score`` by ``rule`` (the mask itself if it has one region)."""
     labels, count = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
     if count <= 1:
         return mask
-    mass = ndimage.sum(score, labels, index=np.arange(1, count + 1))
-    return labels == 1 + int(np.argmax(mass))
+    value = REGION_RULES[rule](score, labels, index=np.arange(1, count + 1))
+    return labels == 1 + int(np.argmax(value))
 
 
 def _depth_at(depth: np.ndarray, u: int, v: int, mask: np.ndarray, radius: int = 7) -> float | None:
