@@ -126,13 +126,9 @@ def make_predictor(name: str, checkpoint: Path | None = None, mgn_pick: str = "c
     path = Path(checkpoint) if checkpoint else SHIPPED_MGN
     if not path.is_file():
         raise OgrgError(f"no MGN checkpoint at {path}: train one with `ogrg train --task mgn` or pass --grasp geometric")
-    from ogrg_robot.model.inference import PICKS, load_predictor
+    from ogrg_robot.model.inference import load_predictor
 
-    if mgn_pick not in PICKS:
-        raise OgrgError(f"unknown --mgn-pick '{mgn_pick}'; choose one of {', '.join(PICKS)}")
-    predictor = load_predictor(path, pick=mgn_pick)
-    predictor.table_z = table_z
-    return predictor
+    return load_predictor(path, pick=mgn_pick, table_z=table_z)
 
 
 def eval_services(rig: Rig, choice: Choice, checkpoint: Path | None = None, mgn_checkpoint: Path | None = None,

@@ -121,6 +121,5 @@ def test_the_check_ignores_the_table_at_the_rigs_height():
     box_pixels = int((frame.depth < TABLE_Z - 0.04).sum())
     assert len(neighbour_cloud(frame, mask, table_z=0.10)) == box_pixels
     assert len(neighbour_cloud(frame, mask, table_z=0.0)) > 10 * box_pixels  # the table itself, as obstacles
-    predictor = MGNGraspPredictor(Peaks({(160, 120, 0): 0.9, (160, 120, 3): 0.6}), CONFIG)
-    predictor.table_z = 0.10
+    predictor = MGNGraspPredictor(Peaks({(160, 120, 0): 0.9, (160, 120, 3): 0.6}), CONFIG, table_z=0.10)
     assert predictor.predict(frame, Grounding(mask=mask)).angle == pytest.approx(math.radians(90))

@@ -33,6 +33,7 @@ from scipy import ndimage
 from scipy.special import expit  # a sigmoid that does not overflow on large logits
 import torch
 
+from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.model.config import OGRGConfig
 from ogrg_robot.model.preprocess import letterbox_array, prepare_frame, tokenize, unletterbox
@@ -180,14 +181,15 @@ PICKS = ("checked", "argmax")
 class MGNGraspPredictor:
     name = "mgn"
 
-    def __init__(self, model, config: OGRGConfig, device: str | torch.device = "cpu", pick: str = "checked"):
+    def __init__(self, model, config: OGRGConfig, device: str | torch.device = "cpu", pick: str = "checked",
+                 table_z: float = 0.0):
         if pick not in PICKS:
-            raise ValueError(f"unknown MGN pick '{pick}'; choose one of {', '.join(PICKS)}")
+            raise OgrgError(f"unknown --mgn-pick '{pick}'; choose one of {', '.join(PICKS)}")
         self.model = model.to(device).eval()
         self.config = config
         self.device = torch.device(device)
         self.pick = pick
-        self.table_z = 0.0  # the table's height in the base frame: the collision check ignores it
+        self.table_z = table_z  # the table's height in the base frame: the collision check ignores it
         self.name = "mgn" if pick == "checked" else f"mgn-{pick}"  # reports tell the two apart
 
     @torch.inference_mode()
@@ -278,10 +280,11 @@ def load_grounder(path: str | Path, device: str | torch.device = "cpu", expect: 
 
 
 def load_predictor(
-    path: str | Path, device: str | torch.device = "cpu", expect: str | None = None, pick: str = "checked"
+    path: str | Path, device: str | torch.device = "cpu", expect: str | None = None, pick: str = "checked",
+    table_z: float = 0.0,
 ) -> MGNGraspPredictor:
-    """An MGNGraspPredictor from a checkpoint holding an MGN (``pick``: see MGNGraspPredictor)."""
+    """An MGNGraspPredictor from a checkpoint holding an MGN (``pick``, ``table_z``: see MGNGraspPredictor)."""
     from ogrg_robot.model.checkpoint import load_mgn
 
     model, config = load_mgn(path, expect=expect, device=device)
-    return MGNGraspPredictor(model, config, device=device, pick=pick)
+    return MGNGraspPredictor(model, config, device=device, pick=pick, table_z=table_z)
