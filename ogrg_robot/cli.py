@@ -111,6 +111,7 @@ def train(
     freeze_text: bool = typer.Option(False, "--freeze-text", help="rga: keep the pretrained BERT fixed."),
     init: Optional[Path] = typer.Option(None, "--init", help="rga: start from the tensors of this checkpoint that fit."),
     reference_loss: float = typer.Option(0.0, help="rga: weight of an auxiliary loss grounding Rel instructions' reference object (0: off, as the paper)."),
+    flip_augment: bool = typer.Option(False, "--flip-augment", help="rga: draw each sample mirrored and/or upside down at random, the instruction's sides swapped to match."),
 ) -> None:
     """Train OGRG-RGA, the MGN, or OGRG-RGS; runs under torchrun for several processes (DDP)."""
     if task == "rgs":
@@ -137,7 +138,7 @@ def train(
                       resume=resume, checkpoint_every=200, max_grad_norm=1.0)
     if task == "rga":
         result = train_grounding(data, preset, cfg, export=export, image_size=image_size, freeze_text=freeze_text,
-                                 init=init, reference_weight=reference_loss)
+                                 init=init, reference_weight=reference_loss, flip_augment=flip_augment)
     else:
         result = train_mgn(data, preset, cfg, export=export)
     typer.echo(f"trained {result.step} steps in {result.seconds:.0f} s; final loss {result.final_loss}")

@@ -244,3 +244,48 @@ def test_two_worker_processes_give_the_same_grasp_report_as_one():
     assert one.method == two.method == "oracle+geometric"
     assert len(one.results) == 12 and one.results == two.results
     assert one.rates() == two.rates()
+
+
+def test_flip_augmentation_draws_each_view_with_its_flipped_words_and_masks(collected):
+    """A flipped item is the flipped scene: its words still name the target there, its masks are flipped."""
+    import torch
+
+    from ogrg_robot.model.backbones import load_tokenizer
+    from ogrg_robot.model.config import preset_config
+    from ogrg_robot.model.inference import flipped_instruction
+    from ogrg_robot.model.preprocess import tokenize
+    from ogrg_robot.sim.scene import WORKSPACE_X, WORKSPACE_Y
+    from ogrg_robot.train.rga import GroundingDataset
+
+    config = preset_config("tiny", "rga", image_size=96)
+    tokenizer = load_tokenizer(config.text)
+    data = GroundingDataset(collected, config, tokenizer, flip_augment=True)
+    assert data.views == ("", "h", "v", "hv")
+    cx, cy = np.mean(WORKSPACE_X), np.mean(WORKSPACE_Y)  # the camera looks down at the workspace's centre
+    flipped_words = 0
+    for i, (s, ins) in enumerate(data.items):
+        plain = data.item(i, 0)
+        objects = _objects(np.load(sorted(collected.glob("scene_*.npz"))[s]))
+        for v, view in enumerate(data.views):
+            item = data.item(i, v)
+            dims = [d for axis, d in (("v", -2), ("h", -1)) if axis in view]
+            for key in ("image", "depth", "mask", "reference"):
+                expected = plain[key].flip(dims) if dims else plain[key]
+                assert torch.equal(item[key], expected), (key, view)
+            text = flipped_instruction(ins["text"], view)
+            flipped_words += text != ins["text"]
+            ids, _ = tokenize(tokenizer, [text], config.max_tokens)
+            assert torch.equal(item["input_ids"], ids[0])
+            # Mirroring swaps the image's left and right (base y), upside down its top and bottom (base x).
+            moved = [SceneObject(o.instance_id, o.name, (2 * cx - o.position[0] if "v" in view else o.position[0],
+                                                         2 * cy - o.position[1] if "h" in view else o.position[1],
+                                                         o.position[2])) for o in objects]
+            assert language.resolve(text, moved) == ins["target"], (ins["text"], view, text)
+    assert flipped_words > 0  # the fixture has spatial words to swap
+    torch.manual_seed(0)
+    views = [data.item(0, v)["image"] for v in range(len(data.views))]
+    drawn = set()
+    for _ in range(40):
+        image = data[0]["image"]
+        drawn.add(next(v for v, view in enumerate(views) if torch.equal(image, view)))
+    assert drawn == {0, 1, 2, 3}  # training draws every view

@@ -57,20 +57,34 @@ class _SceneCache:
 
 
 class GroundingDataset(Dataset):
-    """One item per (scene, instruction): image, depth, tokens and the target mask."""
+    """One item per (scene, instruction): image, depth, tokens and the target mask.
 
-    def __init__(self, scene_dir: Path, config: OGRGConfig, tokenizer) -> None:
+    ``flip_augment``: each item is drawn in one of the four flipped views at random (the image,
+    depth and masks flipped, the instruction's sides swapped to match, as the test-time views do),
+    so that every scene also teaches its mirrored and upside-down twins.
+    """
+
+    def __init__(self, scene_dir: Path, config: OGRGConfig, tokenizer, flip_augment: bool = False) -> None:
+        from ogrg_robot.model.inference import VIEWS, flipped_instruction
+
         self.cache = _SceneCache(scene_files(scene_dir), config.image_size)
         self.items = [(s, ins) for s, rec in enumerate(self.cache.records) for ins in rec["instructions"]]
         if not self.items:
             raise OgrgError(f"the scenes in {scene_dir} hold no instructions")
-        ids, attn = tokenize(tokenizer, [ins["text"] for _, ins in self.items], config.max_tokens)
-        self.input_ids, self.attention_mask = ids, attn
+        self.views = VIEWS["flips"] if flip_augment else VIEWS["none"]
+        tokens = [tokenize(tokenizer, [flipped_instruction(ins["text"], view) for _, ins in self.items],
+                           config.max_tokens) for view in self.views]
+        self.input_ids = torch.stack([ids for ids, _ in tokens])  # (views, items, L)
+        self.attention_mask = torch.stack([attn for _, attn in tokens])
 
     def __len__(self) -> int:
         return len(self.items)
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        return self.item(i, int(torch.randint(len(self.views), ())) if len(self.views) > 1 else 0)
+
+    def item(self, i: int, v: int = 0) -> dict[str, torch.Tensor]:
+        """Item ``i`` in view ``v`` (an index into ``self.views``)."""
         s, ins = self.items[i]
         frame = self.cache.frames[s]
         mask = torch.from_numpy((frame.segmentation == ins["target"]).astype(np.float32))[None]
@@ -78,8 +92,13 @@ class GroundingDataset(Dataset):
         ref = ins.get("reference")
         reference = (torch.zeros_like(mask) if ref is None
                      else torch.from_numpy((frame.segmentation == ref).astype(np.float32))[None])
-        return {"image": frame.image, "depth": frame.depth, "input_ids": self.input_ids[i],
-                "attention_mask": self.attention_mask[i], "mask": mask, "reference": reference,
+        # The letterbox is centred, so flipping the model input is flipping the frame.
+        dims = [d for axis, d in (("v", -2), ("h", -1)) if axis in self.views[v]]
+        image, depth = frame.image, frame.depth
+        if dims:
+            image, depth, mask, reference = (t.flip(dims) for t in (image, depth, mask, reference))
+        return {"image": image, "depth": depth, "input_ids": self.input_ids[v, i],
+                "attention_mask": self.attention_mask[v, i], "mask": mask, "reference": reference,
                 "has_reference": torch.tensor(ref is not None)}
 
 
@@ -147,7 +166,8 @@ def _config(preset: str, image_size: int | None, reference_head: bool = False) -
 
 
 def train_grounding(scene_dir: Path, preset: str, cfg, export: Path | None = None, image_size: int | None = None,
-                    freeze_text: bool = False, init: Path | None = None, reference_weight: float = 0.0):
+                    freeze_text: bool = False, init: Path | None = None, reference_weight: float = 0.0,
+                    flip_augment: bool = False):
     """Train OGRG-RGA on collected scenes; ``export`` writes the final model as a checkpoint file.
 
     ``init``: start from the tensors of this checkpoint that fit (the rest as a fresh model has them).
@@ -166,7 +186,7 @@ def train_grounding(scene_dir: Path, preset: str, cfg, export: Path | None = Non
         # The pretrained BERT stays as shipped (its features still pass through the aligners'
         # gated updates); a checkpoint then needs no copy of it, which keeps `tiny` under 30 MB.
         model.text.requires_grad_(False)
-    dataset = GroundingDataset(scene_dir, config, load_tokenizer(config.text))
+    dataset = GroundingDataset(scene_dir, config, load_tokenizer(config.text), flip_augment=flip_augment)
     result = train(model, grounding_loss(config.use_depth, reference_weight), dataset, cfg,
                    model_config=config.to_dict())
     if export is not None and dist_info().is_main:
