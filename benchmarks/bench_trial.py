@@ -1,7 +1,8 @@
 """Per-phase time of simulated trials: perceive, ground, grasp, plan, execute, and perception -> planned motion.
 
 Run: python benchmarks/bench_trial.py [--trials 10] [--grounder oracle|model] [--grasp geometric|mgn]
-                                     [--views flips|mirror|none] [--region-rule mean|mass] [--mgn-pick checked|argmax]
+                                     [--views flips|mirror|none] [--region-rule mean|mass] [--relations geometric|network]
+                                     [--mgn-pick checked|argmax]
 Uses the cases of `ogrg eval --protocol mixed` (seed 1000) and stops each trial after the lift
 check, as the evaluation does. "execute" is simulated time stepped as fast as the CPU allows,
 not robot time. Prints medians and 90th percentiles; nothing is asserted.
@@ -23,6 +24,7 @@ def main() -> None:
     parser.add_argument("--grasp", default="auto", help="auto, mgn or geometric")
     parser.add_argument("--views", default=None, help="the grounder's test-time views: flips (default), mirror or none")
     parser.add_argument("--region-rule", default=None, help="the mask region kept: mean (default) or mass")
+    parser.add_argument("--relations", default=None, help="Rel instructions: geometric (default) or network")
     parser.add_argument("--mgn-pick", default="checked", help="checked (default) or argmax")
     args = parser.parse_args()
 
@@ -38,7 +40,8 @@ def main() -> None:
     rig = open_rig(sim_config())
     world = rig.extras["world"]
     choice = svc.resolve_choice(args.grounder, args.grasp, "rga")
-    services = svc.eval_services(rig, choice, views=args.views, mgn_pick=args.mgn_pick, region_rule=args.region_rule)
+    services = svc.eval_services(rig, choice, views=args.views, mgn_pick=args.mgn_pick, region_rule=args.region_rule,
+                                 relations=args.relations)
     phases: dict[str, list[float]] = {}
     to_plan: list[float] = []
     successes = 0

@@ -166,6 +166,9 @@ def evaluate(
     mask_threshold: Optional[float] = typer.Option(None, help="Mask probability threshold; default: the checkpoint's (0.4 for the shipped one)."),
     region_rule: Optional[str] = typer.Option(None, help="Which mask region is kept: mean (the surest on average, "
                                                          "default) or mass (the most probability, shipped before)."),
+    relations: Optional[str] = typer.Option(None, help="Rel instructions: geometric (the network grounds the reference "
+                                                       "and the target's noun, the relation is applied to their "
+                                                       "positions; default for RGA) or network (the paper's)."),
     mgn_pick: str = typer.Option("checked", help="MGN grasp: checked (the best free grasp on the mask's interior) "
                                                  "or argmax (the paper's rule: the best anywhere on the mask)."),
     workers: int = typer.Option(1, help="Grasp protocols: processes, one simulated rig each (2 on 2 cores halves the time)."),
@@ -186,7 +189,8 @@ def evaluate(
         if scenes_dir is None:
             raise OgrgError("--protocol grounding needs --scenes DIR (collect one with `ogrg collect`)")
         model = svc.make_grounder("model", None, checkpoint, task, one_region=not all_regions,
-                                 views=views, mask_threshold=mask_threshold, region_rule=region_rule)
+                                 views=views, mask_threshold=mask_threshold, region_rule=region_rule,
+                                 relations=relations)
         scores = ev.eval_grounding(model, scenes_dir)
         typer.echo(ev.grounding_table({model.name: scores.oiou}))
         typer.echo("named object picked: " + ", ".join(f"{k} {v:.1f}%" for k, v in scores.named.items()))
@@ -200,7 +204,7 @@ def evaluate(
     make_services = functools.partial(svc.eval_services, choice=svc.resolve_choice(grounder, grasp, task),
                                       checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
                                       one_region=not all_regions, views=views, mask_threshold=mask_threshold,
-                                      mgn_pick=mgn_pick, region_rule=region_rule)
+                                      mgn_pick=mgn_pick, region_rule=region_rule, relations=relations)
     report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed, workers=workers)
     typer.echo(f"method: {report.method}")
     typer.echo(report.table())

@@ -68,13 +68,15 @@ def resolve_choice(grounder: str, grasp: str, task: str, simulated: bool = True)
 
 def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, task: str = "rga",
                   one_region: bool = True, views: str | None = None,
-                  mask_threshold: float | None = None, region_rule: str | None = None):
+                  mask_threshold: float | None = None, region_rule: str | None = None,
+                  relations: str | None = None):
     """The oracle, or the network from ``checkpoint`` (default: the shipped one for ``task``).
 
     ``one_region``: the network keeps only its mask's likeliest connected region (OGRGGrounder);
     ``views``: the flipped views whose masks it averages (inference.VIEWS; default: OGRGGrounder's, all for RGA);
     ``mask_threshold``: replaces the checkpoint's mask probability threshold;
-    ``region_rule``: how that region is chosen (inference.REGION_RULES; default: by mean probability).
+    ``region_rule``: how that region is chosen (inference.REGION_RULES; default: by mean probability);
+    ``relations``: how Rel instructions are grounded (inference.RELATIONS; default: geometric for RGA).
     """
     if name == "oracle":
         if rig is None or rig.truth is None:
@@ -96,6 +98,12 @@ def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, ta
         if region_rule not in REGION_RULES:
             raise OgrgError(f"unknown --region-rule '{region_rule}'; choose one of {', '.join(REGION_RULES)}")
         grounder.region_rule = region_rule
+    if relations is not None:
+        from ogrg_robot.model.inference import RELATIONS
+
+        if relations not in RELATIONS:
+            raise OgrgError(f"unknown --relations '{relations}'; choose one of {', '.join(RELATIONS)}")
+        grounder.relations = relations
     if views is not None:
         from ogrg_robot.model.inference import VIEWS
 
@@ -133,12 +141,13 @@ def make_predictor(name: str, checkpoint: Path | None = None, mgn_pick: str = "c
 
 def eval_services(rig: Rig, choice: Choice, checkpoint: Path | None = None, mgn_checkpoint: Path | None = None,
                   one_region: bool = True, views: str | None = None, mask_threshold: float | None = None,
-                  mgn_pick: str = "checked", region_rule: str | None = None):
+                  mgn_pick: str = "checked", region_rule: str | None = None, relations: str | None = None):
     """The loop's services for evaluations and benchmarks on ``rig``: the chosen grounder and grasp predictor, IK."""
     from ogrg_robot.loop import Services
     from ogrg_robot.motion.kinematics import ArmKinematics
 
     return Services(grounder=make_grounder(choice.grounder, rig, checkpoint, choice.task, one_region=one_region,
-                                           views=views, mask_threshold=mask_threshold, region_rule=region_rule),
+                                           views=views, mask_threshold=mask_threshold, region_rule=region_rule,
+                                           relations=relations),
                     predictor=make_predictor(choice.grasp, mgn_checkpoint, mgn_pick, rig.config.workspace.table_z),
                     kinematics=ArmKinematics())

@@ -223,3 +223,89 @@ def test_flipped_views_are_grounded_with_the_flipped_words_and_flipped_back():
     assert g.score[H // 2 + 2 :].max() < 1e-3 and g.score[:, W // 2 + 2 :].max() < 1e-3
     grounder.views = "none"  # one view: the same answer, from the frame alone
     assert grounder.ground(_frame(), "the bottom right one").score[H // 2 + 2 :, W // 2 + 2 :].min() > 0.999
+
+
+class ColourFromText(nn.Module):
+    """A stand-in OGRG that masks the pixels of each colour its instruction names ("red", "green")."""
+
+    def __init__(self, tokenizer):
+        super().__init__()
+        self.red, self.green = tokenizer.convert_tokens_to_ids(["red", "green"])
+        self.texts_seen = 0
+
+    def forward(self, image, depth, ids, attn):
+        self.texts_seen += image.shape[0]
+        red = (image[:, :1] - image[:, 1:2]) > 1.0
+        green = (image[:, 1:2] - image[:, :1]) > 1.0
+        says_red = (ids == self.red).any(dim=1).view(-1, 1, 1, 1)
+        says_green = (ids == self.green).any(dim=1).view(-1, 1, 1, 1)
+        return {"mask": ((red & says_red) | (green & says_green)).float() * 20 - 10}
+
+
+def _top_down_frame(red_blocks):
+    """A camera 0.8 m above (0.55, 0) looking down, image up = base +x and image right = base -y (the
+    instruction language's sense): a green block in the middle and red blocks at ``red_blocks`` (row, col)."""
+    rgb = np.full((H, W, 3), 90, np.uint8)
+    depth = np.full((H, W), 0.8, np.float32)
+    for (v, u), colour in [((H // 2, W // 2), (40, 200, 40))] + [(rc, (220, 40, 40)) for rc in red_blocks]:
+        rgb[v - 6 : v + 6, u - 6 : u + 6] = colour
+        depth[v - 6 : v + 6, u - 6 : u + 6] = 0.75
+    T = np.eye(4)
+    T[:3, :3] = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # columns: camera x, y, z in base
+    T[:3, 3] = (0.55, 0.0, 0.8)
+    return RGBDFrame(rgb=rgb, depth=depth, intrinsics=CameraIntrinsics(150, 150, W / 2, H / 2, W, H),
+                     T_base_camera=T, timestamp=0.0)
+
+
+def _only_near(mask, v, u, r=10):
+    near = np.zeros_like(mask)
+    near[v - r : v + r, u - r : u + r] = True
+    return bool(mask[v, u]) and not (mask & ~near).any()
+
+
+def test_geometric_relations_pick_the_candidate_the_relation_names():
+    """Three identical red cups around a green sponge: the relation, not the network, tells them apart."""
+    from ogrg_robot.sim import language
+
+    config = preset_config("tiny", "rga", image_size=64)
+    tokenizer = load_tokenizer(config.text)
+    model = ColourFromText(tokenizer)
+    grounder = OGRGGrounder(model, tokenizer, config)
+    assert grounder.relations == "geometric"
+    cups = {"above": (H // 2 - 30, W // 2), "below": (H // 2 + 30, W // 2 + 8), "left": (H // 2 - 4, W // 2 - 40)}
+    frame = _top_down_frame(cups.values())
+    for words, direction in (("below", "below"), ("above", "above"), ("to the left of", "left"),
+                             ("under", "below")):
+        model.texts_seen = 0
+        g = grounder.ground(frame, f"pass the red cup {words} the green sponge")
+        v, u = cups[direction]
+        assert g.mask[v - 5 : v + 5, u - 5 : u + 5].all(), words
+        assert _only_near(g.mask, v, u)  # that cup alone: not the sponge, not another cup
+        assert model.texts_seen == 2 * 4  # the sponge and "the red cup", four views each, in one run
+    # "nearest to": the left cup is 40 px away, the others 30 and 31.
+    g = grounder.ground(frame, "the red cup nearest to the green sponge")
+    assert _only_near(g.mask, *cups["above"])
+    # The same positions resolved by the language's own predicates, as the generator and the oracle do.
+    positions = {d: (0.55 + (H / 2 - v) * 0.75 / 150, (W / 2 - u) * 0.75 / 150) for d, (v, u) in cups.items()}
+    q = language.parse("the red cup below the green sponge")
+    scores = language.where_scores(q.where, list(positions.values()), (0.55, 0.0))
+    assert list(positions)[int(np.argmax(scores))] == "below"
+
+
+def test_without_the_reference_or_for_other_kinds_the_network_grounds_the_whole_instruction():
+    config = preset_config("tiny", "rga", image_size=64)
+    tokenizer = load_tokenizer(config.text)
+    model = ColourFromText(tokenizer)
+    grounder = OGRGGrounder(model, tokenizer, config)
+    frame = _top_down_frame([(H // 2 - 30, W // 2)])
+    for text in ("the red cup below the blue sponge",  # no blue sponge is seen: nothing to relate to
+                 "the red cup at the top of the workspace",  # Abs: the network's
+                 "the red cup"):
+        model.texts_seen = 0
+        g = grounder.ground(frame, text)
+        assert g.mask[H // 2 - 30, W // 2] and not g.mask[H // 2, W // 2]
+        assert model.texts_seen == 4 * (1 + 2 * text.endswith("sponge"))  # a relation step that failed, then the network
+    grounder.relations = "network"  # the paper's: the whole instruction, once
+    model.texts_seen = 0
+    g = grounder.ground(frame, "the red cup below the green sponge")
+    assert model.texts_seen == 4 and g.mask.any()

@@ -145,15 +145,25 @@ class ObjectPoints:
     def __init__(self, frame: RGBDFrame, mask: np.ndarray) -> None:
         vs, us = np.nonzero(mask & np.isfinite(frame.depth) & (frame.depth > 0))
         self.pixels = np.column_stack([us, vs])
-        self.points = _to_base(frame, us.astype(np.float64), vs.astype(np.float64), frame.depth[vs, us])
+        self.points = pixels_to_base(frame, us.astype(np.float64), vs.astype(np.float64), frame.depth[vs, us])
 
 
-def _to_base(frame: RGBDFrame, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> np.ndarray:
+def pixels_to_base(frame: RGBDFrame, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """(N, 3) base-frame points of pixels (u, v) at depths z."""
     intr = frame.intrinsics
     z = np.asarray(z, dtype=np.float64)
     p_cam = np.column_stack([(u - intr.cx) * z / intr.fx, (v - intr.cy) * z / intr.fy, z])
     T = frame.T_base_camera
     return p_cam @ T[:3, :3].T + T[:3, 3]
+
+
+def mask_position(frame: RGBDFrame, mask: np.ndarray) -> np.ndarray | None:
+    """The base-frame (x, y) of what ``mask`` covers (the median of its points); None without valid depth on it."""
+    vs, us = np.nonzero(mask & np.isfinite(frame.depth) & (frame.depth > 0))
+    if us.size == 0:
+        return None
+    points = pixels_to_base(frame, us.astype(np.float64), vs.astype(np.float64), frame.depth[vs, us])
+    return np.median(points[:, :2], axis=0)
 
 
 def _minor_axis(pts: np.ndarray) -> tuple[np.ndarray, float]:
@@ -182,7 +192,7 @@ def neighbour_cloud(frame: RGBDFrame, mask: np.ndarray, hand: HandGeometry = PAN
     z = frame.depth[v0:v1, u0:u1].astype(np.float64)
     keep = np.isfinite(z) & (z > 0) & ~mask[v0:v1, u0:u1]
     vv, uu = np.nonzero(keep)
-    cloud = _to_base(frame, (uu + u0).astype(np.float64), (vv + v0).astype(np.float64), z[keep])
+    cloud = pixels_to_base(frame, (uu + u0).astype(np.float64), (vv + v0).astype(np.float64), z[keep])
     return cloud[cloud[:, 2] > table_z + TABLE_TOLERANCE]  # the table is no obstacle
 
 

@@ -59,33 +59,85 @@ class OGRGGrounder:
         # (`ogrg eval --views`). None for RGS: its grasp maps come from the first view only, and its
         # grounding measured worse with the mirrored view.
         self.views = "flips" if config.task == "rga" else "none"
+        # How Rel instructions are grounded (RELATIONS; `ogrg eval --relations`). RGS keeps the network's
+        # own: its grasp maps come from the whole instruction's run.
+        self.relations = "geometric" if config.task == "rga" else "network"
 
     @torch.inference_mode()
     def ground(self, frame: RGBDFrame, instruction: str) -> Grounding:
         if self.check_instruction is not None:
             self.check_instruction(instruction)
+        if self.relations == "geometric":
+            related = self._ground_relation(frame, instruction)
+            if related is not None:
+                return related
+        return self._ground_text(frame, instruction)
+
+    def _ground_relation(self, frame: RGBDFrame, instruction: str) -> Grounding | None:
+        """A Rel instruction as its reference and target noun, related by their positions; None when
+        ``instruction`` is no Rel instruction or either noun finds nothing (the network's own answer then)."""
+        from ogrg_robot.grasp.geometric import mask_position
+        from ogrg_robot.sim import language
+
+        try:
+            query = language.parse(instruction)
+        except OgrgError:
+            return None  # refusing is check_instruction's job; this step only reads what it can parse
+        if not isinstance(query.where, language.Relation):
+            return None
+        reference, target = self._scores(frame, [f"the {query.where.reference.text()}", f"the {query.noun.text()}"])
+        threshold = self.config.mask_threshold
+        reference_mask = likeliest_region(reference >= threshold, reference, self.region_rule)
+        p_ref = mask_position(frame, reference_mask)
+        labels, count = ndimage.label(target >= threshold, structure=np.ones((3, 3), dtype=bool))
+        regions, positions = [], []
+        for k in range(1, count + 1):
+            region = labels == k
+            # Specks are no candidates, and neither is the reference itself ("the cup next to the cup").
+            if region.sum() < MIN_REGION_SHARE * region.size or 2 * (region & reference_mask).sum() >= region.sum():
+                continue
+            p = mask_position(frame, region)
+            if p is not None:
+                regions.append(region)
+                positions.append(p)
+        if p_ref is None or not regions:
+            return None
+        best = int(np.argmax(language.where_scores(query.where, positions, p_ref)))
+        return Grounding(mask=regions[best], score=(target * regions[best]).astype(np.float32))
+
+    def _scores(self, frame: RGBDFrame, texts: list[str]) -> list[np.ndarray]:
+        """The mask probability at the frame's size for each text, averaged over the views (one batch)."""
+        return self._run(frame, texts)[0]
+
+    def _run(self, frame: RGBDFrame, texts: list[str]):
+        """(per text: the mask probability averaged over the views, the first view's inputs, the first
+        text's first-view logits), the network run once on every (text, view) pair."""
         cfg = self.config
         depth = frame.depth if cfg.use_depth else None
         views = VIEWS[self.views]
-        inputs, texts = [], []
-        for view in views:
-            # The frame itself is flipped, before letterboxing, so the depth's nearest-neighbour downsampling
-            # reads other pixels: the views differ a little more from each other.
-            rgb, d = flipped(frame.rgb, view), None if depth is None else flipped(depth, view)
-            inputs.append(prepare_frame(rgb, d, cfg.image_size))
-            texts.append(flipped_instruction(instruction, view))
-        ids, attn = tokenize(self.tokenizer, texts, cfg.max_tokens, pad_to_max=False)
+        # The frame itself is flipped, before letterboxing, so the depth's nearest-neighbour downsampling
+        # reads other pixels: the views differ a little more from each other.
+        inputs = [prepare_frame(flipped(frame.rgb, view), None if depth is None else flipped(depth, view),
+                                cfg.image_size) for view in views]
+        batch_texts = [flipped_instruction(text, view) for text in texts for view in views]
+        ids, attn = tokenize(self.tokenizer, batch_texts, cfg.max_tokens, pad_to_max=False)
         out = self.model(
-            torch.stack([x.image for x in inputs]).to(self.device),
-            torch.stack([x.depth for x in inputs]).to(self.device) if depth is not None else None,
+            torch.stack([x.image for x in inputs] * len(texts)).to(self.device),
+            torch.stack([x.depth for x in inputs] * len(texts)).to(self.device) if depth is not None else None,
             ids.to(self.device),
             attn.to(self.device),
         )
-        x = inputs[0]
-        logits = {k: v[0, 0].float().cpu().numpy() for k, v in out.items()}
-        probability = expit(out["mask"][:, 0].float().cpu().numpy())
-        score = np.mean([flipped(np.clip(unletterbox(p, view_input.box), 0.0, 1.0), view)  # flipped back
-                         for p, view_input, view in zip(probability, inputs, views)], axis=0)
+        probability = expit(out["mask"][:, 0].float().cpu().numpy()).reshape(len(texts), len(views),
+                                                                              *out["mask"].shape[-2:])
+        scores = [np.mean([flipped(np.clip(unletterbox(p, view_input.box), 0.0, 1.0), view)  # flipped back
+                           for p, view_input, view in zip(per_view, inputs, views)], axis=0)
+                  for per_view in probability]
+        return scores, inputs[0], {k: v[0, 0].float().cpu().numpy() for k, v in out.items()}
+
+    def _ground_text(self, frame: RGBDFrame, instruction: str) -> Grounding:
+        """The network's grounding of the whole instruction (the paper's)."""
+        cfg = self.config
+        (score,), x, logits = self._run(frame, [instruction])
         maps: dict[str, np.ndarray] = {}
         if cfg.task == "rgs":
             maps["quality"] = np.clip(unletterbox(logits["quality"], x.box), 0.0, 1.0)
@@ -137,6 +189,14 @@ def flipped(image: np.ndarray, view: str) -> np.ndarray:
         image = image[::-1]
     return np.ascontiguousarray(image)
 
+
+# Rel instructions ("the mustard bottle below the sponge"). "geometric" (the default): the network grounds the
+# reference ("the sponge") and the target's noun ("the mustard bottle", which lights up each instance of it),
+# and the relation is applied to their base-frame positions from depth, as the instruction language defines
+# it (ogrg_robot.sim.language): the candidate that fits it best is the mask. "network": the paper's end-to-end
+# grounding of the whole instruction. Chosen on the validation scenes: see the README (Results).
+RELATIONS = ("geometric", "network")
+MIN_REGION_SHARE = 2.5e-4  # of the frame: a smaller region of the noun's mask is a speck, not a candidate
 
 # "mean": the surest region on average (the default); "mass": the one holding the most probability, which
 # favours a large, half-sure region (a neighbour of the named object). On the validation scenes "mean" scored
