@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the README's results tables and the shipped `tiny` checkpoints on a CPU machine.
 # Every step resumes where it stopped (collect skips written scenes; train --resume continues).
-# Takes about 6 hours on 2 idle cores (stage 4 of the grounding alone is 1.8, stage 5 about 1); outputs go under runs/ (git-ignored).
+# Takes about 7 hours on 2 idle cores (stage 4 of the grounding alone is 1.8, stages 5 and 6 about 1 each); outputs go under runs/ (git-ignored).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OGRG=${OGRG:-.venv/bin/ogrg}
@@ -88,16 +88,30 @@ $OGRG rgs eval --checkpoint runs/train/tiny-rgs/ogrg-rgs.safetensors --data runs
 #    against those two (flips scored best). The exports store the threshold with the weights.
 V="$OGRG eval --protocol grounding --scenes runs/data/val-spatial"
 for t in 0.3 0.4 0.5; do
-  $V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold $t --views mirror --region-rule mass \
+  $V --relations network --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold $t --views mirror --region-rule mass \
     --json runs/eval-val-tiny-pos-rga-17k-t$t.json
 done
-$V --checkpoint runs/export/tiny-ref-rga-8k.safetensors --mask-threshold 0.4 --views mirror --region-rule mass \
+$V --relations network --checkpoint runs/export/tiny-ref-rga-8k.safetensors --mask-threshold 0.4 --views mirror --region-rule mass \
   --json runs/eval-val-tiny-ref-rga-8k.json
-$V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold 0.4 --views flips --region-rule mass \
+$V --relations network --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold 0.4 --views flips --region-rule mass \
   --json runs/eval-val-tiny-pos-rga-17k-flips.json
 #    The region rule with those views: mean (the surest region, scored best) against mass.
-$V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold 0.4 --region-rule mean \
+$V --relations network --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold 0.4 --region-rule mean \
   --json runs/eval-val-tiny-pos-rga-17k-mean.json
+#    Rel instructions: the geometric relations (scored best, shipped) against the network's own, then the same
+#    on 600 validation cases of the grasp protocol.
+$V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold 0.4 --json runs/eval-val-shipped-rel-geometric.json
+$OGRG eval --protocol paper --cases 600 --seed 2000 --grounder model --grasp mgn --json runs/eval-val-paper-geometric.json
+#    Stage 6, tried and stopped by hand at about half its steps (so no README figure): flipped training samples
+#    from the shipped weights, beside a control run without them; export the last checkpoints and compare them
+#    on the validation scenes as above (--relations network).
+for run in aug ctl; do
+  extra=$([ $run = aug ] && echo --flip-augment || true)
+  $OGRG train --task rga --data runs/data/train-spatial --data runs/data/train-spatial-2 --preset tiny \
+    --out runs/train/tiny-$run-rga --init runs/export/tiny-pos-rga-17k.safetensors --steps 9000 --batch-size 8 \
+    --lr 2.5e-4 --image-size 160 --threads 1 --freeze-text $extra &
+done
+wait
 #    The MGN's pick on validation grasp cases with perfect masks: checked (the default) against argmax.
 $OGRG eval --protocol paper --cases 360 --seed 2000 --grounder oracle --grasp mgn --workers 2 --json runs/eval-val-oracle-checked.json
 $OGRG eval --protocol paper --cases 360 --seed 2000 --grounder oracle --grasp mgn --mgn-pick argmax --workers 2 \
@@ -117,41 +131,49 @@ cp runs/train/tiny-rgs/ogrg-rgs.json ogrg_robot/weights/ogrg-tiny-rgs.json
 
 # 6. Evaluation: grounding oIoU per kind, and grasp success on the paper's protocol.
 G="$OGRG eval --protocol grounding --scenes runs/data/test-spatial"
-# the shipped model (four flipped views, threshold 0.4, the surest mask region) and each of those steps changed
-$G --json runs/eval-grounding-shipped-mean.json
-$G --region-rule mass --json runs/eval-grounding-shipped-flips.json   # the region holding the most probability
-$G --views mirror --json runs/eval-grounding-shipped-mirror.json   # the shipped inference before (two views)
-$G --views none --json runs/eval-grounding-shipped-nomirror.json
-$G --all-regions --json runs/eval-grounding-shipped-all-flips.json
+# the shipped model (geometric relations, four flipped views, threshold 0.4, the surest region), each step changed
+$G --json runs/eval-grounding-shipped-geometric.json
+$G --region-rule mass --json runs/eval-grounding-geo-mass.json
+$G --views mirror --json runs/eval-grounding-geo-mirror.json
+$G --views none --json runs/eval-grounding-geo-none.json
+$G --all-regions --json runs/eval-grounding-geo-all.json
+# the rows below ran with the network's own relations (the earlier default); those of other weights were measured on
+# an earlier collection of test-spatial (see the README)
+$G --relations network --json runs/eval-grounding-shipped-mean.json
+$G --relations network --region-rule mass --json runs/eval-grounding-shipped-flips.json   # the region holding the most probability
+$G --relations network --views mirror --json runs/eval-grounding-shipped-mirror.json   # the shipped inference before (two views)
+$G --relations network --views none --json runs/eval-grounding-shipped-nomirror.json
+$G --relations network --all-regions --json runs/eval-grounding-shipped-all-flips.json
 # the same weights as shipped two versions ago (threshold 0.5, one view)
-$G --checkpoint runs/export/tiny-pos-rga-17k.safetensors --views none --region-rule mass \
+$G --relations network --checkpoint runs/export/tiny-pos-rga-17k.safetensors --views none --region-rule mass \
   --json runs/eval-grounding-tiny-pos-rga-17k.json
 # the no-depth ablation with the same data, steps and inference; stage 5, tried and not shipped
-$G --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors --json runs/eval-grounding-nodepth-flips.json
-$G --checkpoint runs/export/tiny-ref-rga-8k.safetensors --mask-threshold 0.4 --views mirror --region-rule mass \
+$G --relations network --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors --json runs/eval-grounding-nodepth-flips.json
+$G --relations network --checkpoint runs/export/tiny-ref-rga-8k.safetensors --mask-threshold 0.4 --views mirror --region-rule mass \
   --json runs/eval-grounding-ref-8k.json
 # earlier stages as they were measured when they shipped (every region, one view, threshold 0.5)
 for run in tiny-pos-rga tiny-nodepth-pos-rga tiny-rga tiny-nodepth-rga; do
-  $G --checkpoint runs/export/$run.safetensors --all-regions --views none --json runs/eval-grounding-$run-all.json
+  $G --relations network --checkpoint runs/export/$run.safetensors --all-regions --views none --json runs/eval-grounding-$run-all.json
 done
 P="$OGRG eval --protocol paper --grasp mgn --workers 2"
-$P --cases 1600 --grounder model --json runs/eval-paper-shipped-checked.json
-$P --cases 1600 --grounder model --region-rule mass --json runs/eval-paper-shipped-mass.json
-$P --cases 1600 --grounder model --region-rule mass --mgn-pick argmax --json runs/eval-paper-shipped-argmax-flips.json
+$P --cases 1600 --grounder model --json runs/eval-paper-shipped-geometric.json   # the shipped model
+$P --cases 1600 --grounder model --relations network --json runs/eval-paper-shipped-checked.json
+$P --cases 1600 --grounder model --relations network --region-rule mass --json runs/eval-paper-shipped-mass.json
+$P --cases 1600 --grounder model --relations network --region-rule mass --mgn-pick argmax --json runs/eval-paper-shipped-argmax-flips.json
 # the inference shipped before (two views, region by mass, argmax)
-$P --cases 1600 --grounder model --views mirror --region-rule mass --mgn-pick argmax --json runs/eval-paper-shipped-w2.json
+$P --cases 1600 --grounder model --relations network --views mirror --region-rule mass --mgn-pick argmax --json runs/eval-paper-shipped-w2.json
 # the MGN pick and the views on other cases (validation seed 2000, region by mass as measured then): checked against
 # argmax, flips against mirror; then the shipped inference (region by mean)
-$P --cases 600 --seed 2000 --grounder model --region-rule mass --json runs/eval-val-paper-checked.json
-$P --cases 600 --seed 2000 --grounder model --region-rule mass --views mirror --json runs/eval-val-paper-checked-mirror.json
-$P --cases 600 --seed 2000 --grounder model --region-rule mass --views mirror --mgn-pick argmax \
+$P --cases 600 --seed 2000 --grounder model --relations network --region-rule mass --json runs/eval-val-paper-checked.json
+$P --cases 600 --seed 2000 --grounder model --relations network --region-rule mass --views mirror --json runs/eval-val-paper-checked-mirror.json
+$P --cases 600 --seed 2000 --grounder model --relations network --region-rule mass --views mirror --mgn-pick argmax \
   --json runs/eval-val-paper-argmax-mirror.json
 for t in 0.4 0.5; do  # the mask threshold on those cases (one process, two views, argmax; measured before start_case)
-  $OGRG eval --protocol paper --cases 600 --seed 2000 --grounder model --grasp mgn --mask-threshold $t --views mirror \
+  $OGRG eval --protocol paper --cases 600 --seed 2000 --grounder model --grasp mgn --relations network --mask-threshold $t --views mirror \
     --region-rule mass --mgn-pick argmax --json runs/eval-val-paper-t$t.json
 done
 CASES=${CASES:-300}
-$P --cases "$CASES" --grounder model --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors \
+$P --cases "$CASES" --grounder model --relations network --checkpoint runs/export/tiny-nodepth-pos-rga-17k-t04.safetensors \
   --json runs/eval-paper-nodepth-checked.json
 $P --cases "$CASES" --grounder oracle --json runs/eval-paper-oracle-mgn-checked.json
 $P --cases "$CASES" --grounder oracle --mgn-pick argmax --json runs/eval-paper-oracle-mgn.json
@@ -161,5 +183,6 @@ $OGRG eval --protocol mixed --cases 100 --grounder oracle --grasp geometric --wo
 # RGS in the loop against RGA + MGN on the same 60 mixed scenes
 $OGRG eval --protocol mixed --cases 60 --grasp rgs --workers 2 --json runs/eval-mixed-rgs-shipped.json
 $OGRG eval --protocol mixed --cases 60 --grasp rgs --views mirror --workers 2 --json runs/eval-mixed-rgs-mirror.json  # why it is off
-$OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --workers 2 --json runs/eval-mixed-mgn-checked.json
-$OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --workers 2 --region-rule mass --json runs/eval-mixed-mgn-mass.json
+$OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --workers 2 --json runs/eval-mixed-mgn-geometric.json
+$OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --relations network --workers 2 --json runs/eval-mixed-mgn-checked.json
+$OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --relations network --workers 2 --region-rule mass --json runs/eval-mixed-mgn-mass.json

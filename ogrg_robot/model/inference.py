@@ -5,7 +5,9 @@ averaged with its runs on the flipped images with the instruction's words flippe
 VIEWS), threshold the mask probability
 (config.mask_threshold), keep its connected region with the highest mean
 probability (``one_region``, ``region_rule``: an instruction names one object, so a mask split over
-several candidates is narrowed to the likeliest) and map it back to the frame. An RGS
+several candidates is narrowed to the likeliest) and map it back to the frame. A Rel instruction is
+grounded as its reference and its target's noun, the relation applied to their positions (``relations``,
+RELATIONS). An RGS
 model also fills ``Grounding.maps`` at the frame's size:
     "quality"  Q in [0, 1]
     "angle"    grasp closing direction, radians in (-pi/2, pi/2], counter-clockwise from the
@@ -110,8 +112,8 @@ class OGRGGrounder:
         return self._run(frame, texts)[0]
 
     def _run(self, frame: RGBDFrame, texts: list[str]):
-        """(per text: the mask probability averaged over the views, the first view's inputs, the first
-        text's first-view logits), the network run once on every (text, view) pair."""
+        """The network on every (text, view) pair, in one batch: per text its mask probability at the frame's
+        size averaged over the views; the first view's inputs; the first text's first-view logits."""
         cfg = self.config
         depth = frame.depth if cfg.use_depth else None
         views = VIEWS[self.views]
