@@ -159,11 +159,8 @@ def pixels_to_base(frame: RGBDFrame, u: np.ndarray, v: np.ndarray, z: np.ndarray
 
 def mask_position(frame: RGBDFrame, mask: np.ndarray) -> np.ndarray | None:
     """The base-frame (x, y) of what ``mask`` covers (the median of its points); None without valid depth on it."""
-    vs, us = np.nonzero(mask & np.isfinite(frame.depth) & (frame.depth > 0))
-    if us.size == 0:
-        return None
-    points = pixels_to_base(frame, us.astype(np.float64), vs.astype(np.float64), frame.depth[vs, us])
-    return np.median(points[:, :2], axis=0)
+    points = ObjectPoints(frame, mask).points
+    return np.median(points[:, :2], axis=0) if len(points) else None
 
 
 def _minor_axis(pts: np.ndarray) -> tuple[np.ndarray, float]:
