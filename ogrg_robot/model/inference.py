@@ -87,7 +87,8 @@ class OGRGGrounder:
             return None  # refusing is check_instruction's job; this step only reads what it can parse
         if not isinstance(query.where, language.Relation):
             return None
-        reference, target = self._scores(frame, [f"the {query.where.reference.text()}", f"the {query.noun.text()}"])
+        (reference, target), _, _ = self._run(frame, [f"the {query.where.reference.text()}",
+                                                      f"the {query.noun.text()}"])
         threshold = self.config.mask_threshold
         reference_mask = likeliest_region(reference >= threshold, reference, self.region_rule)
         p_ref = mask_position(frame, reference_mask)
@@ -106,10 +107,6 @@ class OGRGGrounder:
             return None
         best = int(np.argmax(language.where_scores(query.where, positions, p_ref)))
         return Grounding(mask=regions[best], score=(target * regions[best]).astype(np.float32))
-
-    def _scores(self, frame: RGBDFrame, texts: list[str]) -> list[np.ndarray]:
-        """The mask probability at the frame's size for each text, averaged over the views (one batch)."""
-        return self._run(frame, texts)[0]
 
     def _run(self, frame: RGBDFrame, texts: list[str]):
         """The network on every (text, view) pair, in one batch: per text its mask probability at the frame's
