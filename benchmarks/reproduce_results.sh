@@ -137,8 +137,8 @@ $G --region-rule mass --json runs/eval-grounding-geo-mass.json
 $G --views mirror --json runs/eval-grounding-geo-mirror.json
 $G --views none --json runs/eval-grounding-geo-none.json
 $G --all-regions --json runs/eval-grounding-geo-all.json
-# the rows below ran with the network's own relations (the earlier default); those of other weights were measured on
-# an earlier collection of test-spatial (see the README)
+# the rows below ran with the network's own relations (the earlier default); the README's figures for all but the
+# first of them were measured on an earlier collection of test-spatial, which today's command no longer writes
 $G --relations network --json runs/eval-grounding-shipped-mean.json
 $G --relations network --region-rule mass --json runs/eval-grounding-shipped-flips.json   # the region holding the most probability
 $G --relations network --views mirror --json runs/eval-grounding-shipped-mirror.json   # the shipped inference before (two views)
