@@ -12,7 +12,7 @@ from torch import nn
 from ogrg_robot.grasp.geometric import neighbour_cloud
 from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
 from ogrg_robot.model.config import preset_config
-from ogrg_robot.model.inference import INTERIOR_M, MGNGraspPredictor, mask_interior, ranked_grasps
+from ogrg_robot.model.inference import INTERIOR_M, INTERIOR_SHARE, MGNGraspPredictor, mask_interior, ranked_grasps
 from ogrg_robot.model.preprocess import Letterbox
 from ogrg_robot.perception import Grounding
 
@@ -95,6 +95,26 @@ def test_the_interior_is_a_distance_inside_the_edge_or_the_middle_of_a_thin_obje
     inner = mask_interior(thin, depth, FX)
     assert inner.any() and set(np.flatnonzero(inner.any(axis=1))) <= {102, 103}
     assert not (inner & ~thin).any()
+
+
+def test_the_interior_of_any_mask_is_that_of_the_distance_transform_of_the_whole_image():
+    """mask_interior transforms only the mask's box: the same pixels, holes and image borders included."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(5)
+    depth = np.full((240, 320), 0.67, np.float32)
+    for trial in range(12):
+        mask = np.zeros((240, 320), bool)
+        for _ in range(rng.integers(1, 4)):  # blobs of several sizes, some cut by the image border
+            v, u = rng.integers(-20, 260), rng.integers(-20, 340)
+            h, w = rng.integers(5, 90, size=2)
+            mask[max(v, 0):max(v + h, 0), max(u, 0):max(u + w, 0)] = True
+        mask &= rng.random(mask.shape) > 0.02  # speckled holes
+        whole = ndimage.distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1]
+        valid = depth[mask]
+        z = float(np.median(valid)) if valid.size else 1.0
+        expected = whole >= min(INTERIOR_M * FX / z, INTERIOR_SHARE * float(whole.max()))
+        np.testing.assert_array_equal(mask_interior(mask, depth, FX), expected, err_msg=f"mask {trial}")
 
 
 def test_ranked_grasps_are_best_first_inside_the_region_and_spaced_per_rotation():

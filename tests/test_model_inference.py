@@ -42,7 +42,8 @@ class RedIsTheTarget(nn.Module):
         super().__init__()
         self.task = task
 
-    def forward(self, image, depth, ids, attn):
+    def forward(self, image, depth, ids, attn, texts_per_image=1):
+        image = image.repeat(texts_per_image, 1, 1, 1)  # the grounder passes each view once
         red = image[:, :1] - image[:, 1:2]
         out = {"mask": (red > 1.0).float() * 20 - 10}
         if self.task == "rgs":
@@ -164,7 +165,8 @@ class SideFromText(nn.Module):
         super().__init__()
         self.left = tokenizer.convert_tokens_to_ids("left")
 
-    def forward(self, image, depth, ids, attn):
+    def forward(self, image, depth, ids, attn, texts_per_image=1):
+        image = image.repeat(texts_per_image, 1, 1, 1)  # the grounder passes each view once
         s = image.shape[-1]
         out = torch.full((image.shape[0], 1, s, s), -10.0)
         for b in range(image.shape[0]):
@@ -202,7 +204,8 @@ class QuadrantFromText(nn.Module):
         super().__init__()
         self.left, self.top = tokenizer.convert_tokens_to_ids(["left", "top"])
 
-    def forward(self, image, depth, ids, attn):
+    def forward(self, image, depth, ids, attn, texts_per_image=1):
+        image = image.repeat(texts_per_image, 1, 1, 1)  # the grounder passes each view once
         s = image.shape[-1]
         out = torch.full((image.shape[0], 1, s, s), -10.0)
         for b in range(image.shape[0]):
@@ -233,7 +236,8 @@ class ColourFromText(nn.Module):
         self.red, self.green = tokenizer.convert_tokens_to_ids(["red", "green"])
         self.texts_seen = 0
 
-    def forward(self, image, depth, ids, attn):
+    def forward(self, image, depth, ids, attn, texts_per_image=1):
+        image = image.repeat(texts_per_image, 1, 1, 1)  # the grounder passes each view once
         self.texts_seen += image.shape[0]
         red = (image[:, :1] - image[:, 1:2]) > 1.0
         green = (image[:, 1:2] - image[:, :1]) > 1.0

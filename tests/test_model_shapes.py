@@ -79,3 +79,39 @@ def test_the_wrong_input_size_is_refused_clearly():
 def test_unknown_names_are_refused(name):
     with pytest.raises(OgrgError):
         preset_config(name)
+
+
+@pytest.mark.parametrize("task", ["rga", "rgs"])
+@pytest.mark.parametrize("ablation", ["", "-unidirectional", "-db", "-nodepth"])
+def test_images_shared_by_several_texts_give_the_outputs_of_repeated_images(task, ablation):
+    """The grounder's batch (texts x views) passes each view once: the outputs match each row run on its own."""
+    config = preset_config("tiny" + ablation, task, image_size=64)
+    torch.manual_seed(0)
+    model = build_ogrg(config).eval()
+    for p in model.parameters():  # nothing zero-initialised, so every part (gates, position...) counts
+        if not p.any():
+            p.data.normal_(0.0, 0.05)
+    model.text.bert.embeddings.word_embeddings.weight.data.normal_(0.0, 1.0)  # words far apart
+    s, views = config.image_size, 2
+    image, depth = torch.randn(views, 3, s, s), torch.randn(views, 1, s, s) if config.use_depth else None
+    # Three texts per image, two of them the same words: rows are text-major (text t, view v at t * views + v).
+    words = torch.tensor([[101, 1996, 5992, 102, 0], [101, 1996, 5992, 102, 0], [101, 2417, 102, 0, 0]])
+    ids = words.repeat_interleave(views, dim=0)
+    attn = (ids > 0).long()
+    with torch.no_grad():
+        shared = model(image, depth, ids, attn, texts_per_image=3)
+        shared_feats = model.features(image, depth, ids, attn, texts_per_image=3)
+        for row in range(ids.shape[0]):
+            one = (image[row % views][None], None if depth is None else depth[row % views][None],
+                   ids[row][None], attn[row][None])
+            for name, out in model(*one).items():
+                torch.testing.assert_close(shared[name][row], out[0], rtol=1e-4, atol=1e-5, msg=name)
+            for part, stages in vars(model.features(*one)).items():
+                for i, f in enumerate(stages):
+                    torch.testing.assert_close(getattr(shared_feats, part)[i][row], f[0], rtol=1e-4, atol=1e-5,
+                                               msg=f"{part}[{i}]")
+        with pytest.raises(OgrgError, match="2 images for 6 texts at 2 texts per image"):
+            model(image, depth, ids, attn, texts_per_image=2)
+    # Rows given another row's text or image would fail above: the differences are far above the tolerance.
+    assert (shared_feats.text_in[0][0] - shared_feats.text_in[0][4]).abs().max() > 1e-3
+    assert (shared_feats.visual_in[0][0] - shared_feats.visual_in[0][1]).abs().max() > 1e-2

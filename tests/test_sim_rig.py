@@ -407,3 +407,30 @@ def test_simulated_panda_agrees_with_the_pinocchio_kinematics(sim_world):
         T = kinematics.fk(q)
         np.testing.assert_allclose(state[4], T[:3, 3], atol=1e-5)
         np.testing.assert_allclose(np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3), T[:3, :3], atol=1e-5)
+
+
+def test_hiding_the_arm_out_of_view_leaves_every_pixel_unchanged(sim_world):
+    """The camera skips the arm's links whose boxes lie outside the view (half of a render's time):
+    over random arm poses, some with the arm in view, the image, depth and ids are those of a full render."""
+    sim_world.load_scene(SceneSpec(objects=FEW_OBJECTS))
+    camera = SimCamera(sim_world)
+    lo = np.array([-2.8, -1.7, -2.8, -3.0, -2.8, 0.0, -2.8])
+    hi = np.array([2.8, 1.7, 2.8, -0.1, 2.8, 3.7, 2.8])
+    rng = np.random.default_rng(3)
+    hidden_per_pose, arm_seen = [], 0
+    for q in [PANDA_HOME_Q, *rng.uniform(lo, hi, size=(25, 7))]:
+        sim_world.reset_robot(q, finger_opening=0.04)
+        hidden = camera._links_out_of_view()
+        culled = camera.render()
+        camera._links_out_of_view = lambda: []  # the full render, every link drawn
+        full = camera.render()
+        del camera._links_out_of_view
+        for name in ("rgb", "depth", "body", "link"):
+            np.testing.assert_array_equal(getattr(culled, name), getattr(full, name), err_msg=name)
+        hidden_per_pose.append(len(hidden))
+        arm_seen += bool((full.body == sim_world.robot_id).any())
+    assert hidden_per_pose[0] >= 10  # at home the whole arm is out of view
+    assert sum(n > 0 for n in hidden_per_pose) >= 20 and arm_seen >= 2
+    # The arm's colours are back after each render.
+    colours = [tuple(s[7]) for s in p.getVisualShapeData(sim_world.robot_id, physicsClientId=sim_world.client)]
+    assert all(c[3] > 0 for c in colours)

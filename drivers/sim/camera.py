@@ -120,16 +120,24 @@ class SimCamera(Camera):
         import pybullet as p
 
         k = self._intrinsics
-        _, _, rgba, depth_buffer, seg = p.getCameraImage(
-            k.width, k.height,
-            viewMatrix=view_matrix(self.T_base_camera),
-            projectionMatrix=projection_matrix(k, self.near, self.far),
-            renderer=p.ER_TINY_RENDERER,
-            shadow=int(self.shadows),
-            lightDirection=(0.3, 0.2, 1.0),
-            flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
-            physicsClientId=self.world.client,
-        )
+        hidden = self._links_out_of_view()
+        try:
+            for link, colour in hidden:
+                p.changeVisualShape(self.world.robot_id, link, rgbaColor=(*colour[:3], 0.0),
+                                    physicsClientId=self.world.client)
+            _, _, rgba, depth_buffer, seg = p.getCameraImage(
+                k.width, k.height,
+                viewMatrix=view_matrix(self.T_base_camera),
+                projectionMatrix=projection_matrix(k, self.near, self.far),
+                renderer=p.ER_TINY_RENDERER,
+                shadow=int(self.shadows),
+                lightDirection=(0.3, 0.2, 1.0),
+                flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
+                physicsClientId=self.world.client,
+            )
+        finally:
+            for link, colour in hidden:
+                p.changeVisualShape(self.world.robot_id, link, rgbaColor=colour, physicsClientId=self.world.client)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(k.height, k.width, 4)[:, :, :3].copy()
         d = np.asarray(depth_buffer, dtype=np.float64).reshape(k.height, k.width)
         seg = np.asarray(seg, dtype=np.int64).reshape(k.height, k.width)
@@ -139,6 +147,50 @@ class SimCamera(Camera):
         body = np.where(nothing, -1, seg & 0xFFFFFF).astype(np.int32)
         link = np.where(nothing, -1, (seg >> 24) - 1).astype(np.int32)
         return SimRender(rgb=rgb, depth=depth, body=body, link=link, timestamp=self.world.time)
+
+    def _links_out_of_view(self) -> list[tuple[int, tuple]]:
+        """The arm's links (index, colour) whose bounding boxes lie wholly outside the view.
+
+        TinyRenderer rasterises every triangle of every body, in view or not, and skips only
+        fully transparent ones: the arm's meshes, out of view at home, were half of each render.
+        Without shadows nothing outside the view can change a pixel, so these are hidden while
+        rendering (tested: the same pixels over random arm poses).
+        """
+        import pybullet as p
+
+        if self.shadows:
+            return []
+        c, robot = self.world.client, self.world.robot_id
+        T_cam_base = np.linalg.inv(self.T_base_camera)
+        hidden = []
+        for shape in p.getVisualShapeData(robot, physicsClientId=c):
+            link, colour = shape[1], tuple(shape[7])
+            if colour[3] > 0.0 and not self._box_in_view(*p.getAABB(robot, link, physicsClientId=c), T_cam_base):
+                hidden.append((link, colour))
+        return hidden
+
+    def _box_in_view(self, lo, hi, T_cam_base: np.ndarray) -> bool:
+        """Whether an axis-aligned base-frame box may draw a pixel: its part beyond the near
+        plane, projected, overlaps the image (with a pixel of margin for edges on the border)."""
+        lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        cam = (corners @ T_cam_base.T)[:, :3]
+        points = [q for q in cam if q[2] >= self.near]
+        for i in range(8):  # edges join corners that differ in one coordinate (one bit of i)
+            for bit in (1, 2, 4):
+                j = i | bit
+                if j != i and (cam[i, 2] - self.near) * (cam[j, 2] - self.near) < 0:
+                    t = (self.near - cam[i, 2]) / (cam[j, 2] - cam[i, 2])
+                    points.append(cam[i] + t * (cam[j] - cam[i]))
+        if not points:
+            return False  # wholly behind the near plane
+        q = np.asarray(points)
+        k = self._intrinsics
+        u = k.fx * q[:, 0] / q[:, 2] + k.cx
+        v = k.fy * q[:, 1] / q[:, 2] + k.cy
+        margin = 1.0
+        return bool(u.max() >= -margin and u.min() <= k.width - 1 + margin
+                    and v.max() >= -margin and v.min() <= k.height - 1 + margin)
 
     def capture(self) -> RGBDFrame:
         r = self.render()

@@ -224,6 +224,9 @@ class ResNetTrunk(nn.Module):
             prev = w
 
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        # Channels-last: on CPU this trunk's convolutions and max-pool run about half as long
+        # (benchmarks/bench_model.py; the weights are converted once where the models load).
+        x = x.contiguous(memory_format=torch.channels_last)
         x = self.maxpool(F.relu(self.bn1(self.conv1(x)), inplace=True))
         feats = []
         for i in range(4):

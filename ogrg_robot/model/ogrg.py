@@ -109,7 +109,12 @@ class OGRG(nn.Module):
         depth: torch.Tensor | None,
         input_ids: torch.Tensor,
         attention_mask: torch.Tensor,
+        texts_per_image: int = 1,
     ) -> OGRGFeatures:
+        """Work that reads one input alone runs once per distinct input: the depth branch, the patch
+        embedding and Swin stage 1 once per image (each serves ``texts_per_image`` rows), and the
+        BERT layers before the first aligner once per distinct text. The grounder's batches (texts x
+        flipped views, many texts alike) halve their cost of those parts; results are unchanged."""
         cfg = self.config
         size = cfg.image_size
         if image.shape[-2:] != (size, size):
@@ -117,23 +122,37 @@ class OGRG(nn.Module):
                             "preprocess frames with ogrg_robot.model.preprocess.prepare_frame")
         if self.depth is not None and depth is None:
             raise OgrgError("this OGRG model uses depth but none was given (use a '-nodepth' preset for RGB only)")
+        if image.shape[0] * texts_per_image != input_ids.shape[0]:
+            raise OgrgError(f"OGRG got {image.shape[0]} images for {input_ids.shape[0]} texts "
+                            f"at {texts_per_image} texts per image")
         text_mask = attention_mask.bool()
         f_d = self.depth(depth).permute(0, 2, 3, 1) if self.depth is not None else None
-        hidden = self.text.embed(input_ids)
-        mask4d = self.text.layer_mask(hidden, attention_mask)
         groups = cfg.text.layers_per_stage() if cfg.bidirectional else (cfg.text.num_layers, 0, 0, 0)
+        words_ids, words_mask, row_of = input_ids, attention_mask, None
+        if input_ids.shape[0] > 1:
+            words, row_of = torch.unique(torch.cat([input_ids, attention_mask.to(input_ids)], dim=1), dim=0,
+                                         return_inverse=True)
+            words_ids, words_mask = words[:, : input_ids.shape[1]], words[:, input_ids.shape[1]:]
+        hidden = self.text.embed(words_ids)
+        hidden = self.text.run_layers(hidden, self.text.layer_mask(hidden, words_mask), 0, groups[0])
+        if row_of is not None:
+            hidden = hidden[row_of]
+        mask4d = self.text.layer_mask(hidden, attention_mask)
 
         x = self.visual.patch_embed(image)  # (B, H/4, W/4, C_1)
         if self.position is not None:
             x = x + self.position(position_grid(x.shape[1]).to(x))  # a constant, cheap to rebuild
-        first = 0
+        first = groups[0]
         carry_v = carry_l = None  # db: gated fused features on their way to the next aligner
         feats = OGRGFeatures([], [], [], [])
         for i, (stage, aligner) in enumerate(zip(self.visual.layers, self.aligners)):
             f_in_v = stage(x)
-            hidden = self.text.run_layers(hidden, mask4d, first, first + groups[i])
-            first += groups[i]
             a_v = f_in_v if (i > 0 or f_d is None) else f_in_v + f_d
+            if i == 0:  # from here on every row has its own text
+                f_in_v, a_v = f_in_v.repeat(texts_per_image, 1, 1, 1), a_v.repeat(texts_per_image, 1, 1, 1)
+            else:
+                hidden = self.text.run_layers(hidden, mask4d, first, first + groups[i])
+                first += groups[i]
             a_l = hidden
             if cfg.db and i > 0:
                 a_v = a_v + self.bypass_v[i - 1](carry_v)
@@ -161,8 +180,12 @@ class OGRG(nn.Module):
         depth: torch.Tensor | None,
         input_ids: torch.Tensor,
         attention_mask: torch.Tensor,
+        texts_per_image: int = 1,
     ) -> dict[str, torch.Tensor]:
-        feats = self.features(image, depth, input_ids, attention_mask)
+        """``texts_per_image`` > 1: ``image`` (and ``depth``) hold one row per text group, shared by the
+        texts in rows ``v, v + N, v + 2N...`` of ``input_ids`` (N images): each image's text-free work
+        runs once (see ``features``)."""
+        feats = self.features(image, depth, input_ids, attention_mask, texts_per_image)
         head_in = feats.visual if self.config.task == "rgs" else feats.visual_back
         y = self.head.decode(head_in)
         out = upsample(self.head.predict(y), image.shape[-2:])
