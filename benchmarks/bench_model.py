@@ -4,10 +4,10 @@ For each preset: frames per second of OGRGGrounder.ground + MGNGraspPredictor.pr
 640x480 RGB-D frame (pre- and post-processing included), the model-only time, the achieved
 GFLOP/s (2 x the MACs `ogrg model info` counts, over the model-only time), and, as the ceiling,
 the same machine's measured fp32 matrix-multiply GFLOP/s (2048^3) with the same thread count.
-Weights are random (speed does not depend on them). The goal for `tiny` is 17.6 FPS, the rate the
+Weights are random (speed does not depend on them; the grasp step gets the block's mask). The goal for `tiny` is 17.6 FPS, the rate the
 paper reports for its model on an RTX 2080 Ti.
 
-    /work/venv/bin/python benchmarks/bench_model.py [--presets tiny paper] [--threads 2] [--repeats 20]
+    python benchmarks/bench_model.py [--presets tiny paper] [--threads 2] [--repeats 20] [--views flips|mirror|none]
 
 The machine may be shared: the load average is printed before and after; compare figures from one run.
 On a busy machine two threads spin-wait for each other (OpenMP's default): measured here, tiny took
@@ -48,8 +48,11 @@ def synthetic_frame():
     rgb[200:300, 250:380] = (220, 40, 40)
     depth[200:300, 250:380] = 0.72
     depth[::37, ::41] = np.nan
+    # Looking straight down from 0.8 m, as the simulated camera does: the plate is the table (no obstacle
+    # for the grasp check) and the block stands 8 cm on it.
+    T_base_camera = np.array([[0.0, -1.0, 0.0, 0.55], [-1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.8], [0, 0, 0, 1.0]])
     return RGBDFrame(rgb=rgb, depth=depth, intrinsics=CameraIntrinsics(600, 600, w / 2, h / 2, w, h),
-                     T_base_camera=np.eye(4), timestamp=0.0)
+                     T_base_camera=T_base_camera, timestamp=0.0)
 
 
 def timed(fn, repeats: int, warmup: int) -> tuple[float, float]:
@@ -65,7 +68,7 @@ def timed(fn, repeats: int, warmup: int) -> tuple[float, float]:
     return statistics.median(wall), statistics.median(cpu)
 
 
-def bench_preset(name: str, repeats: int, warmup: int) -> dict:
+def bench_preset(name: str, repeats: int, warmup: int, views: str) -> dict:
     from ogrg_robot.model.backbones import load_tokenizer
     from ogrg_robot.model.config import preset_config
     from ogrg_robot.model.inference import MGNGraspPredictor, OGRGGrounder
@@ -79,16 +82,17 @@ def bench_preset(name: str, repeats: int, warmup: int) -> dict:
     model = build_ogrg(config, load_pretrained=config.text.source is not None).eval()
     mgn = build_mgn(config.mgn).eval()
     grounder = OGRGGrounder(model, load_tokenizer(config.text), config)
+    grounder.views = views
     predictor = MGNGraspPredictor(mgn, config)
     frame = synthetic_frame()
-    fallback = np.zeros(frame.depth.shape, bool)
-    fallback[200:300, 250:380] = True  # random weights may ground nothing; the MGN must still run
+    block = np.zeros(frame.depth.shape, bool)
+    block[200:300, 250:380] = True
 
     def pipeline():
-        g = grounder.ground(frame, "pick up the red block on the left")
-        if g.empty:
-            g = Grounding(mask=fallback)
-        return predictor.predict(frame, g)
+        grounder.ground(frame, "pick up the red block on the left")
+        # Random weights ground anything from nothing to the whole image, and the grasp step's checks
+        # grow with the mask: it gets the block's, as a trained model would give.
+        return predictor.predict(frame, Grounding(mask=block))
 
     ogrg_in, mgn_in = example_inputs(config)
 
@@ -111,6 +115,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=20, help="timed frames for tiny (paper uses a quarter)")
     parser.add_argument("--warmup", type=int, default=3)
+    parser.add_argument("--views", default="flips", help="the grounder's test-time views: flips (shipped), mirror or none")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     load_before = os.getloadavg()[0]
@@ -118,11 +123,11 @@ def main() -> None:
     rows = []
     for name in args.presets:
         reps = args.repeats if name.startswith("tiny") else max(3, args.repeats // 4)
-        rows.append(bench_preset(name, reps, min(args.warmup, reps)))
+        rows.append(bench_preset(name, reps, min(args.warmup, reps), args.views))
     ceiling_after = matmul_gflops()
     print(f"torch {torch.__version__}, {args.threads} threads (OMP_WAIT_POLICY="
           f"{os.environ.get('OMP_WAIT_POLICY', 'unset')}), {os.cpu_count()} CPUs visible; "
-          f"load average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after")
+          f"load average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after; grounder views: {args.views}")
     print(f"matmul 2048^3 ceiling: {ceiling:.0f} GFLOP/s before, {ceiling_after:.0f} GFLOP/s after")
     print(f"{'preset':<8}{'input':>7}{'MGN in':>8}{'params':>9}{'GMACs':>8}{'ms/frame':>10}{'FPS':>7}"
           f"{'CPU ms':>8}{'model ms':>10}{'GFLOP/s':>9}{'of ceil':>9}")

@@ -5,7 +5,9 @@ Run: python benchmarks/bench_trial.py [--trials 10] [--grounder oracle|model] [-
                                      [--mgn-pick checked|argmax]
 Uses the cases of `ogrg eval --protocol mixed` (seed 1000) and stops each trial after the lift
 check, as the evaluation does. "execute" is simulated time stepped as fast as the CPU allows,
-not robot time. Prints medians and 90th percentiles; nothing is asserted.
+not robot time. Prints medians and 90th percentiles; nothing is asserted. This machine's speed
+varies from run to run (it is shared): the fp32 matrix-multiply rate measured before and after
+(bench_model.py's) and "execute" (simulation only) tell a slow run from a slow change.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ def main() -> None:
     args = parser.parse_args()
 
     import torch
+    from bench_model import matmul_gflops  # this folder is on the path when the script runs
 
     from ogrg_robot import services as svc
     from ogrg_robot.errors import DriverError
@@ -37,6 +40,7 @@ def main() -> None:
     from ogrg_robot.rig import PANDA_HOME_Q, open_rig, sim_config
     from ogrg_robot.sim import language
 
+    ceiling_before = matmul_gflops()
     rig = open_rig(sim_config())
     world = rig.extras["world"]
     choice = svc.resolve_choice(args.grounder, args.grasp, "rga")
@@ -63,7 +67,8 @@ def main() -> None:
     rig.close()
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-          f"torch threads {torch.get_num_threads()}")
+          f"torch threads {torch.get_num_threads()}; matmul 2048^3: {ceiling_before:.0f} GFLOP/s before, "
+          f"{matmul_gflops():.0f} after")
     print(f"method: {method_name(services)}; {args.trials} trials ({successes} grasped)")
     for name, values in phases.items():
         v = np.asarray(values) * 1e3

@@ -5,6 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OGRG=${OGRG:-.venv/bin/ogrg}
+PY=${PY:-.venv/bin/python}
 export HF_HUB_OFFLINE=1
 
 # 1. Data (every scene is a pure function of its seed and index).
@@ -186,3 +187,11 @@ $OGRG eval --protocol mixed --cases 60 --grasp rgs --views mirror --workers 2 --
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --workers 2 --json runs/eval-mixed-mgn-geometric.json
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --relations network --workers 2 --json runs/eval-mixed-mgn-checked.json
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --relations network --workers 2 --region-rule mass --json runs/eval-mixed-mgn-mass.json
+# speed (the README's speed table; this machine's speed varies between runs, so run them alternately to compare)
+$PY benchmarks/bench_model.py
+$PY benchmarks/bench_model.py --presets tiny --views none
+for relations in geometric network; do
+  $PY benchmarks/bench_trial.py --grounder model --grasp mgn --trials 30 --relations $relations
+done
+$PY benchmarks/bench_trial.py --grounder model --grasp mgn --trials 30 --views mirror
+$PY benchmarks/bench_motion.py
