@@ -4,8 +4,8 @@ For each preset: frames per second of OGRGGrounder.ground + MGNGraspPredictor.pr
 640x480 RGB-D frame (pre- and post-processing included), the model-only time, the achieved
 GFLOP/s (2 x the MACs `ogrg model info` counts, over the model-only time), and, as the ceiling,
 the same machine's measured fp32 matrix-multiply GFLOP/s (2048^3) with the same thread count.
-Weights are random (speed does not depend on them; the grasp step gets the block's mask). The goal for `tiny` is 17.6 FPS, the rate the
-paper reports for its model on an RTX 2080 Ti.
+Weights are random (speed does not depend on them; the grasp step gets the block's mask). The goal
+for `tiny` is 17.6 FPS, the rate the paper reports for its model on an RTX 2080 Ti.
 
     python benchmarks/bench_model.py [--presets tiny paper] [--threads 2] [--repeats 20] [--views flips|mirror|none]
 
@@ -115,7 +115,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=20, help="timed frames for tiny (paper uses a quarter)")
     parser.add_argument("--warmup", type=int, default=3)
-    parser.add_argument("--views", default="flips", help="the grounder's test-time views: flips (shipped), mirror or none")
+    parser.add_argument("--views", default="flips",
+                        help="the grounder's test-time views: flips (shipped), mirror or none")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     load_before = os.getloadavg()[0]

@@ -224,8 +224,8 @@ class ResNetTrunk(nn.Module):
             prev = w
 
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
-        # Channels-last: on CPU this trunk's convolutions and max-pool run about half as long
-        # (benchmarks/bench_model.py; the weights are converted once where the models load).
+        # Channels-last: on CPU this trunk's convolutions and max-pool run about half as long. The
+        # inference wrappers convert the weights too; training keeps them contiguous (safetensors).
         x = x.contiguous(memory_format=torch.channels_last)
         x = self.maxpool(F.relu(self.bn1(self.conv1(x)), inplace=True))
         feats = []

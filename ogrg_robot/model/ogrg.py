@@ -114,7 +114,7 @@ class OGRG(nn.Module):
         """Work that reads one input alone runs once per distinct input: the depth branch, the patch
         embedding and Swin stage 1 once per image (each serves ``texts_per_image`` rows), and the
         BERT layers before the first aligner once per distinct text. The grounder's batches (texts x
-        flipped views, many texts alike) halve their cost of those parts; results are unchanged."""
+        flipped views, many texts alike) run those parts once instead of once per row; results are unchanged."""
         cfg = self.config
         size = cfg.image_size
         if image.shape[-2:] != (size, size):
@@ -182,9 +182,9 @@ class OGRG(nn.Module):
         attention_mask: torch.Tensor,
         texts_per_image: int = 1,
     ) -> dict[str, torch.Tensor]:
-        """``texts_per_image`` > 1: ``image`` (and ``depth``) hold one row per text group, shared by the
-        texts in rows ``v, v + N, v + 2N...`` of ``input_ids`` (N images): each image's text-free work
-        runs once (see ``features``)."""
+        """``texts_per_image`` > 1: ``image`` and ``depth`` hold N images, each shared by that many texts:
+        row ``t * N + v`` of ``input_ids`` reads image ``v``, so each image's text-free work runs once
+        (see ``features``). Outputs have one row per text."""
         feats = self.features(image, depth, input_ids, attention_mask, texts_per_image)
         head_in = feats.visual if self.config.task == "rgs" else feats.visual_back
         y = self.head.decode(head_in)
