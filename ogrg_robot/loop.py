@@ -119,6 +119,7 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
         "method": method_name(services),
         "checkpoint_hash": services.checkpoint_hash,
         "dry_run": dry_run,
+        "table_z": rig.config.workspace.table_z,  # replay re-runs the grasp check against the same table
     }
     trial_id = _start_row(services, rig, metadata, scene_id, instruction_kind)
     recorder = services.recorder_factory(trial_id, metadata) if services.recorder_factory else None

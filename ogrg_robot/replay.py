@@ -334,18 +334,24 @@ def compare_with(paths: Iterable[str | Path], grounder: Grounder, predictor: Gra
     Per trial: ``mask_iou`` with the recorded mask, ``target_changed`` (IoU < 0.5),
     ``grasp_distance_px`` and ``grasp_angle_change_deg`` against the recorded grasp, and
     ``grasp_changed`` (> 10 px or > 15 deg; also when only one of the two has a grasp).
-    A recording that cannot be replayed gets an ``error`` entry instead.
+    A recording that cannot be replayed gets an ``error`` entry instead. A predictor with a
+    ``table_z`` (the MGN's collision check ignores the table) gets the recorded rig's, as in the trial.
     """
     results = []
+    default_table_z = getattr(predictor, "table_z", None)
     for path in paths:
         row: dict[str, Any] = {"path": str(path)}
         try:
-            recording_id = RecordingFile(path).recording_id
+            recording = RecordingFile(path)
+            recording_id = recording.recording_id
             frame, instruction, old_mask, old_grasp = load_trial_inputs(path)
         except OgrgError as exc:
             row.update(trial_id=Path(path).stem, error=str(exc))
             results.append(row)
             continue
+        if default_table_z is not None:
+            table_z = (_json(recording.text(R.METADATA)) or {}).get("table_z")
+            predictor.table_z = default_table_z if table_z is None else float(table_z)
         grounding = grounder.ground(frame, instruction)
         new_grasp = None if grounding.empty else predictor.predict(frame, grounding)
         iou = mask_iou(old_mask, grounding.mask)
@@ -369,6 +375,8 @@ def compare_with(paths: Iterable[str | Path], grounder: Grounder, predictor: Gra
         if new_grasp is not None:
             row["new_grasp"] = {"u": new_grasp.u, "v": new_grasp.v, "angle": new_grasp.angle, "width": new_grasp.width}
         results.append(row)
+    if default_table_z is not None:
+        predictor.table_z = default_table_z
     return results
 
 

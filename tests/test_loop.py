@@ -17,6 +17,7 @@ from ogrg_robot.grounders.oracle import OracleGrounder
 from ogrg_robot.loop import Services, run_trial
 from ogrg_robot.motion.kinematics import ArmKinematics
 from ogrg_robot.record import TrialRecorder
+from ogrg_robot.replay import summarize
 from ogrg_robot.rig import Workspace, open_rig, sim_config
 from ogrg_robot.sim import language, scenes
 from trials.ledger import Ledger
@@ -56,6 +57,8 @@ def test_demo_trial_grasps_the_bottle_below_the_sponge(demo_rig, tmp_path):
     assert row["status"] == "done" and row["grounding_correct"] == 1 and row["grasp_success"] == 1
     assert set(outcome.phases) >= {"perceive", "ground", "grasp", "plan", "execute"}
     assert os.path.getsize(row["recording_path"]) > 0
+    # The recording says where the table was, for a replay's grasp check.
+    assert summarize(row["recording_path"]).metadata["table_z"] == demo_rig.config.workspace.table_z
 
 
 @pytest.mark.parametrize("index", [0, 1, 2])

@@ -66,9 +66,11 @@ class CentroidGrasp:
         return PixelGrasp(u, v, self.angle, 0.04, float(frame.depth[int(v), int(u)]), 0.8)
 
 
-def record_trial(path: Path, trial_id: str, instruction: str, grounder, predictor, finish: bool = True) -> None:
+def record_trial(path: Path, trial_id: str, instruction: str, grounder, predictor, finish: bool = True,
+                 **metadata) -> None:
     frame = two_box_frame()
-    with R.TrialRecorder(path, trial_id, {"rig": "sim", "method": grounder.name, "scene_id": "two-boxes"}) as rec:
+    metadata = {"rig": "sim", "method": grounder.name, "scene_id": "two-boxes", **metadata}
+    with R.TrialRecorder(path, trial_id, metadata) as rec:
         rec.log_instruction(instruction, "attribute")
         rec.log_frame(frame)
         rec.log_phase("perceive", 0.04)
@@ -117,6 +119,30 @@ def test_recorded_inputs_come_back_as_they_were_logged(tmp_path):
     expected = CentroidGrasp(0.4).predict(original, ColourGrounder().ground(original, "red"))
     assert (grasp.u, grasp.v, grasp.angle, grasp.width, grasp.depth) == pytest.approx(
         (expected.u, expected.v, expected.angle, expected.width, expected.depth))
+
+
+class TableAwareGrasp(CentroidGrasp):
+    """Notes the table height it predicts with, as the MGN's collision check reads it."""
+
+    def __init__(self):
+        super().__init__(0.0)
+        self.table_z = 0.0
+        self.seen: list[float] = []
+
+    def predict(self, frame, grounding):
+        self.seen.append(self.table_z)
+        return super().predict(frame, grounding)
+
+
+def test_rerun_checks_grasps_against_the_recorded_rigs_table(tmp_path):
+    """A rig whose table is 12 cm above its base: the re-run grasp check must ignore that table, not z = 0."""
+    raised, older = tmp_path / "raised.rrd", tmp_path / "older.rrd"
+    record_trial(raised, "raised", "pick the red box", ColourGrounder(), CentroidGrasp(), table_z=0.12)
+    record_trial(older, "older", "pick the red box", ColourGrounder(), CentroidGrasp())  # recorded before table_z
+    predictor = TableAwareGrasp()
+    rows = replay.compare_with([raised, older], ColourGrounder(), predictor)
+    assert [r["trial_id"] for r in rows] == ["raised", "older"]
+    assert predictor.seen == [0.12, 0.0] and predictor.table_z == 0.0
 
 
 def test_rerun_with_another_model_reports_what_changes(tmp_path):
