@@ -170,7 +170,7 @@ $P --cases 600 --seed 2000 --grounder model --relations network --region-rule ma
 $P --cases 600 --seed 2000 --grounder model --relations network --region-rule mass --views mirror --mgn-pick argmax \
   --json runs/eval-val-paper-argmax-mirror.json
 for t in 0.4 0.5; do  # the mask threshold on those cases (one process, two views, argmax; measured before start_case)
-  $OGRG eval --protocol paper --cases 600 --seed 2000 --grounder model --grasp mgn --relations network --mask-threshold $t --views mirror \
+  $OGRG eval --protocol paper --cases 600 --seed 2000 --grounder model --grasp mgn --workers 1 --relations network --mask-threshold $t --views mirror \
     --region-rule mass --mgn-pick argmax --json runs/eval-val-paper-t$t.json
 done
 CASES=${CASES:-300}

@@ -171,7 +171,8 @@ def evaluate(
                                                        "positions; default for RGA) or network (the paper's)."),
     mgn_pick: str = typer.Option("checked", help="MGN grasp: checked (the best free grasp on the mask's interior) "
                                                  "or argmax (the paper's rule: the best anywhere on the mask)."),
-    workers: int = typer.Option(1, help="Grasp protocols: processes, one simulated rig each (2 on 2 cores halves the time)."),
+    workers: Optional[int] = typer.Option(None, help="Grasp protocols: processes, one simulated rig each "
+                                                     "(default: 2, or 1 on a one-core machine; same results)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the results as JSON."),
 ) -> None:
     """Evaluate on the simulated rig (grasp success per setting, grounding oIoU per kind), or RGS on OCID-VLG."""
@@ -205,6 +206,10 @@ def evaluate(
                                       checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
                                       one_region=not all_regions, views=views, mask_threshold=mask_threshold,
                                       mgn_pick=mgn_pick, region_rule=region_rule, relations=relations)
+    if workers is None:
+        import os
+
+        workers = min(2, os.cpu_count() or 1)  # 2 halves the time on two cores; each rig is ~1 GB
     report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed, workers=workers)
     typer.echo(f"method: {report.method}")
     typer.echo(report.table())
