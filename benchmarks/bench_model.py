@@ -39,6 +39,7 @@ def matmul_gflops(n: int = 2048, repeats: int = 5) -> float:
 
 
 def synthetic_frame():
+    from drivers.sim.camera import look_down_pose
     from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
 
     h, w = 480, 640
@@ -50,9 +51,8 @@ def synthetic_frame():
     depth[::37, ::41] = np.nan
     # Looking straight down from 0.8 m, as the simulated camera does: the plate is the table (no obstacle
     # for the grasp check) and the block stands 8 cm on it.
-    T_base_camera = np.array([[0.0, -1.0, 0.0, 0.55], [-1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.8], [0, 0, 0, 1.0]])
     return RGBDFrame(rgb=rgb, depth=depth, intrinsics=CameraIntrinsics(600, 600, w / 2, h / 2, w, h),
-                     T_base_camera=T_base_camera, timestamp=0.0)
+                     T_base_camera=look_down_pose((0.55, 0.0, 0.8)), timestamp=0.0)
 
 
 def timed(fn, repeats: int, warmup: int) -> tuple[float, float]:

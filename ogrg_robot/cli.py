@@ -6,6 +6,7 @@ Heavy imports (torch, pybullet, rerun, drivers) happen inside the commands so th
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -207,8 +208,6 @@ def evaluate(
                                       one_region=not all_regions, views=views, mask_threshold=mask_threshold,
                                       mgn_pick=mgn_pick, region_rule=region_rule, relations=relations)
     if workers is None:
-        import os
-
         workers = min(2, os.cpu_count() or 1)  # 2 halves the time on two cores; each rig is ~1 GB
     report = ev.eval_grasp(make_services, protocol=protocol, cases=cases, seed=seed, workers=workers)
     typer.echo(f"method: {report.method}")
