@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 
 
 def tilted_camera() -> np.ndarray:
-    from drivers.sim.camera import look_down_pose
+    from ogrg_robot.sim.camera import look_down_pose
 
     T = look_down_pose((0.58, 0.04, 0.78))
     T[:3, :3] = Rotation.from_euler("xyz", [6.0, -4.0, 3.0], degrees=True).as_matrix() @ T[:3, :3]

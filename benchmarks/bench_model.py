@@ -39,8 +39,8 @@ def matmul_gflops(n: int = 2048, repeats: int = 5) -> float:
 
 
 def synthetic_frame():
-    from drivers.sim.camera import look_down_pose
     from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
+    from ogrg_robot.sim.camera import look_down_pose
 
     h, w = 480, 640
     rng = np.random.default_rng(0)

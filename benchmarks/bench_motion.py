@@ -31,7 +31,7 @@ def main() -> None:
     from ogrg_robot.motion.pick import plan_pick
     from ogrg_robot.motion.trajectory import plan_joint_move
     from ogrg_robot.rig import PANDA_HOME_Q, Workspace
-    from ogrg_robot.sim.scene import WORKSPACE_X, WORKSPACE_Y
+    from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
 
     kin = ArmKinematics()
     limits = limits_for("panda")

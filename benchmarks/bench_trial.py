@@ -33,16 +33,16 @@ def main() -> None:
     import torch
     from bench_model import matmul_gflops  # this folder is on the path when the script runs
 
+    from ogrg_robot import language
     from ogrg_robot import services as svc
     from ogrg_robot.errors import DriverError
     from ogrg_robot.evaluate import mixed_cases
     from ogrg_robot.loop import method_name, run_trial
     from ogrg_robot.rig import PANDA_HOME_Q, open_rig, sim_config
-    from ogrg_robot.sim import language
 
     ceiling_before = matmul_gflops()
     rig = open_rig(sim_config())
-    world = rig.extras["world"]
+    world = rig.world
     choice = svc.resolve_choice(args.grounder, args.grasp, "rga")
     services = svc.eval_services(rig, choice, views=args.views, mgn_pick=args.mgn_pick, region_rule=args.region_rule,
                                  relations=args.relations)

@@ -151,7 +151,7 @@ def run_calibration(
         if not config.is_real:
             from calibration.sim_board import SimBoard
 
-            sim_board = SimBoard(rig.extras["world"])
+            sim_board = SimBoard(rig.world)
             board = sim_board.board
 
             def capture():

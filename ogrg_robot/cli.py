@@ -80,7 +80,8 @@ def collect(
     repeated_target_share: float = typer.Option(0.8, help="Share of spatial instructions that name one of a repeated object's instances (0: as collections before it existed)."),
 ) -> None:
     """Collect simulated visual-language-grasp triplets for RGA training and evaluation."""
-    from ogrg_robot.sim.collect import CollectConfig, collect as run_collect, parse_shard
+    from ogrg_robot.sim.collect import CollectConfig, parse_shard
+    from ogrg_robot.sim.collect import collect as run_collect
 
     if backgrounds not in ("train", "heldout"):
         raise OgrgError(f"--backgrounds takes train or heldout, got '{backgrounds}'")
@@ -228,7 +229,8 @@ def replay(
     data_dir: Optional[Path] = DataDir,
 ) -> None:
     """Open a trial's recording, summarise it, or compare another model on its recorded frames."""
-    from ogrg_robot import paths, services as svc
+    from ogrg_robot import paths
+    from ogrg_robot import services as svc
     from ogrg_robot.replay import run_replay_command
 
     grounder_obj = predictor = None

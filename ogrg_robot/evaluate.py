@@ -80,7 +80,7 @@ def paper_case(index: int, seed: int) -> Case:
     """Case ``index`` of the paper protocol: a pure function of (seed, index)."""
     from ogrg_robot.sim import scenes
     from ogrg_robot.sim.catalog import CATALOG
-    from ogrg_robot.sim.scene import HELDOUT_BACKGROUNDS, TRAIN_BACKGROUNDS
+    from ogrg_robot.sim.textures import HELDOUT_BACKGROUNDS, TRAIN_BACKGROUNDS
 
     background_set, n_objects, kind = PAPER_SETTINGS[index % len(PAPER_SETTINGS)]
     rng = np.random.default_rng([seed, index])
@@ -149,7 +149,7 @@ def _run_cases(make_services, seed: int, cases: list[Case], on_case=lambda: None
 
     own_rig = rig is None
     rig = rig or open_rig(sim_config())
-    world = rig.extras["world"]
+    world = rig.world
     services = services or make_services(rig)
     results: dict[int, CaseResult] = {}
     try:
@@ -197,7 +197,7 @@ def _run_chunk_in_worker(cases: list[Case]) -> tuple[str, dict[int, CaseResult]]
 
 
 def _instruction_for(case: Case, objects, rng):
-    from ogrg_robot.sim import language
+    from ogrg_robot import language
 
     if case.setting.startswith("mixed"):
         return language.generate(objects, rng, kind=case.kind)

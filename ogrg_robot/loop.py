@@ -77,7 +77,7 @@ def true_target(rig: Rig, instruction: str) -> int | None:
     """The instance the instruction names, from simulated ground truth (None on real rigs)."""
     if rig.truth is None:
         return None
-    from ogrg_robot.sim.language import resolve
+    from ogrg_robot.language import resolve
 
     return resolve(instruction, rig.truth.objects())
 

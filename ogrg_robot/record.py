@@ -57,6 +57,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ogrg_robot.grasp.rectangles import JAW_SIZE_M
 from ogrg_robot.hardware import JointState, JointTrajectory, RGBDFrame
 from ogrg_robot.perception import Grounding, PixelGrasp
 
@@ -97,7 +98,6 @@ MAPS = "maps"
 SCORE_MAP = "maps/score"
 
 N_ARM_JOINTS = 7
-JAW_SIZE_M = 0.02  # drawn jaw size of the grasp rectangle, metres (fin-ray finger width)
 POINT_STRIDE = 4  # back-project every 4th pixel: enough to see the scene, small files
 MIN_JOINT_LOG_PERIOD_S = 0.005  # measured states are thinned to at most 200 Hz
 

@@ -63,8 +63,12 @@ class Rig:
     arm: Arm
     gripper: Gripper
     camera: Camera
-    truth: SceneTruth | None = None  # simulated rigs only
-    extras: dict[str, Any] = field(default_factory=dict)  # e.g. the sim world, for drivers' own use
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def truth(self) -> SceneTruth | None:
+        """Ground truth of the scene: only a simulated rig (ogrg_robot.sim.rig.SimRig) has it."""
+        return None
 
     @property
     def name(self) -> str:

@@ -117,7 +117,7 @@ def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, ta
     if task == "rga" or checkpoint is None:
         # RGA models (and the shipped RGS one) learn from `ogrg collect` scenes: the simulated
         # catalog's words are all they know, so anything else is refused by name, as the oracle does.
-        from ogrg_robot.sim import language
+        from ogrg_robot import language
 
         grounder.check_instruction = language.parse
     return grounder

@@ -10,10 +10,10 @@ from calibration.detect import BoardDetector, BoardObservation
 from calibration.file import load_calibration
 from calibration.sim_board import SimBoard
 from calibration.solve import inv, pose_error
-from drivers.sim.rig import open_sim_rig
 from ogrg_robot.motion.kinematics import ArmKinematics
 from ogrg_robot.motion.limits import limits_for
 from ogrg_robot.rig import sim_config
+from ogrg_robot.sim.rig import open_sim_rig
 
 SIZE = (640, 480)  # smaller than the command's default, to keep the suite quick
 
@@ -35,7 +35,7 @@ def tilted_start(rig, board, kin, limits, deg=(12.0, -10.0, 15.0)):
 
 
 def test_board_on_the_simulated_hand_is_seen_at_its_true_pose(rig):
-    world = rig.extras["world"]
+    world = rig.world
     board = SimBoard(world)
     kin, limits = ArmKinematics(), limits_for("panda")
     detector = BoardDetector(board.board, rig.camera.intrinsics)
@@ -70,7 +70,7 @@ def test_calibrate_recovers_the_simulated_camera_pose(tmp_path):
 
 
 def test_manual_collection_rejects_a_pose_without_the_board_in_view(rig):
-    world = rig.extras["world"]
+    world = rig.world
     board = SimBoard(world)
     kin, limits = ArmKinematics(), limits_for("panda")
     start = tilted_start(rig, board, kin, limits)

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ogrg_robot import language
 from ogrg_robot.evaluate import CaseResult, GraspReport, eval_grounding, load_scene_frame
 from ogrg_robot.perception import Grounding, SceneObject
-from ogrg_robot.sim import language
 from ogrg_robot.sim.collect import CollectConfig, collect, pending_indices, scene_path
 
 
@@ -254,7 +254,7 @@ def test_flip_augmentation_draws_each_view_with_its_flipped_words_and_masks(coll
     from ogrg_robot.model.config import preset_config
     from ogrg_robot.model.inference import flipped_instruction
     from ogrg_robot.model.preprocess import tokenize
-    from ogrg_robot.sim.scene import WORKSPACE_X, WORKSPACE_Y
+    from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
     from ogrg_robot.train.rga import GroundingDataset
 
     config = preset_config("tiny", "rga", image_size=96)

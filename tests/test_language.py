@@ -11,8 +11,9 @@ import pytest
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.perception import SceneObject
-from ogrg_robot.sim import catalog, language, scenes
-from ogrg_robot.sim.scene import WORKSPACE_X, WORKSPACE_Y
+from ogrg_robot import language
+from ogrg_robot.sim import catalog, scenes
+from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
 
 
 def objs(*items) -> list[SceneObject]:

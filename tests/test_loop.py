@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from ogrg_robot import language
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.grasp.geometric import GeometricGraspPredictor
 from ogrg_robot.grounders.oracle import OracleGrounder
@@ -19,7 +20,7 @@ from ogrg_robot.motion.kinematics import ArmKinematics
 from ogrg_robot.record import TrialRecorder
 from ogrg_robot.replay import summarize
 from ogrg_robot.rig import Workspace, open_rig, sim_config
-from ogrg_robot.sim import language, scenes
+from ogrg_robot.sim import scenes
 from trials.ledger import Ledger
 
 DEMO = "pass the mustard bottle below the sponge"

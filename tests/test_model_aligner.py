@@ -7,7 +7,6 @@ import torch
 
 from ogrg_robot.model.aligner import BiAligner, FeatureGate
 
-
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 

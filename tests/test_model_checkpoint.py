@@ -13,7 +13,6 @@ from ogrg_robot.model.info import example_inputs
 from ogrg_robot.model.mgn import build_mgn
 from ogrg_robot.model.ogrg import build_ogrg
 
-
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 

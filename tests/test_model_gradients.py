@@ -9,7 +9,6 @@ from ogrg_robot.model.losses import mgn_loss, rga_loss, rgs_loss
 from ogrg_robot.model.mgn import build_mgn
 from ogrg_robot.model.ogrg import build_ogrg
 
-
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 

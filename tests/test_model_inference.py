@@ -11,13 +11,18 @@ from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
 from ogrg_robot.model.backbones import load_tokenizer
 from ogrg_robot.model.checkpoint import save_checkpoint
 from ogrg_robot.model.config import preset_config
-from ogrg_robot.model.inference import (MGNGraspPredictor, OGRGGrounder, likeliest_region, load_grounder,
-                                        load_predictor, upside_down_instruction)
+from ogrg_robot.model.inference import (
+    MGNGraspPredictor,
+    OGRGGrounder,
+    likeliest_region,
+    load_grounder,
+    load_predictor,
+    upside_down_instruction,
+)
 from ogrg_robot.model.mgn import build_mgn
 from ogrg_robot.model.ogrg import build_ogrg
 from ogrg_robot.model.preprocess import Letterbox
 from ogrg_robot.perception import Grounding
-
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 H, W = 120, 160
@@ -269,7 +274,7 @@ def _only_near(mask, v, u, r=10):
 
 def test_geometric_relations_pick_the_candidate_the_relation_names():
     """Three identical red cups around a green sponge: the relation, not the network, tells them apart."""
-    from ogrg_robot.sim import language
+    from ogrg_robot import language
 
     config = preset_config("tiny", "rga", image_size=64)
     tokenizer = load_tokenizer(config.text)

@@ -11,7 +11,6 @@ import torch.nn.functional as F
 from ogrg_robot.model.losses import mgn_loss
 from ogrg_robot.model.mgn import angle_to_rotation, build_mgn, padded_side, rotate_images
 
-
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 S = 96
 

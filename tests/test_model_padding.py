@@ -8,7 +8,6 @@ from ogrg_robot.model.config import preset_config
 from ogrg_robot.model.ogrg import build_ogrg
 from ogrg_robot.model.preprocess import tokenize
 
-
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 

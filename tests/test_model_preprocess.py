@@ -5,8 +5,14 @@ import pytest
 
 from ogrg_robot.model.backbones import load_tokenizer
 from ogrg_robot.model.config import preset_config
-from ogrg_robot.model.preprocess import (Letterbox, letterbox_array, normalise_depth, prepare_frame, tokenize,
-                                        unletterbox)
+from ogrg_robot.model.preprocess import (
+    Letterbox,
+    letterbox_array,
+    normalise_depth,
+    prepare_frame,
+    tokenize,
+    unletterbox,
+)
 
 
 def _frame(h=120, w=160):

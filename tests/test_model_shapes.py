@@ -9,7 +9,6 @@ from ogrg_robot.model.info import example_inputs
 from ogrg_robot.model.mgn import build_mgn
 from ogrg_robot.model.ogrg import RGA_OUTPUTS, RGS_OUTPUTS, build_ogrg
 
-
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 ABLATIONS = ["", "-nodepth", "-unidirectional", "-db", "-nodepth-unidirectional"]
 

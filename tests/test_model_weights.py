@@ -8,7 +8,6 @@ from ogrg_robot.errors import OgrgError
 from ogrg_robot.model.backbones import DepthBranch, TextEncoder, build_swin, minilm_folder
 from ogrg_robot.model.config import DepthConfig, SwinConfig, preset_config
 
-
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 

@@ -16,7 +16,7 @@ from ogrg_robot.motion.kinematics import (
 )
 from ogrg_robot.motion.limits import limits_for
 from ogrg_robot.rig import PANDA_HOME_Q
-from ogrg_robot.sim.scene import WORKSPACE_X, WORKSPACE_Y
+from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
 
 HOME = np.array(PANDA_HOME_Q)
 

@@ -13,8 +13,8 @@ import pytest
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.grasp.rectangles import GraspRect
 from ogrg_robot.model.preprocess import Letterbox, letterbox_array, unletterbox
+from ogrg_robot.sim.ocid_fixture import write_fixture
 from ogrg_robot.train.ocid import OcidVlg, rect_to_frame, rect_to_input
-from ogrg_robot.train.ocid_fixture import write_fixture
 
 
 @pytest.fixture(scope="module")

@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ogrg_robot import language
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.grounders.oracle import OracleGrounder
 from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
 from ogrg_robot.perception import SceneObject
-from ogrg_robot.sim import language, scenes
+from ogrg_robot.sim import scenes
 
 INTR = CameraIntrinsics(300.0, 300.0, 80.0, 60.0, 160, 120)
 

@@ -18,6 +18,7 @@ import torch
 from ogrg_robot.grasp.codec import decode_grasp_maps
 from ogrg_robot.grasp.metrics import jaccard_hit, mask_iou
 from ogrg_robot.model.config import DepthConfig, SwinConfig, TextConfig, preset_config
+from ogrg_robot.train.engine import TrainConfig
 from ogrg_robot.train.ocid import OcidVlg, rect_to_frame
 from ogrg_robot.train.rgs import (
     RgsDataConfig,
@@ -28,7 +29,6 @@ from ogrg_robot.train.rgs import (
     rgs_table,
     train_rgs,
 )
-from ogrg_robot.train.engine import TrainConfig
 from ogrg_robot.train.rgs_cli import rgs_eval_command, rgs_fixture_command
 
 torch.set_num_threads(1)
@@ -207,9 +207,9 @@ class MapsFromGroundTruth:
 
     def ground(self, frame, instruction):
         from ogrg_robot.grasp.codec import angle_map, encode_grasp_maps
+        from ogrg_robot.language import resolve
         from ogrg_robot.perception import Grounding
-        from ogrg_robot.sim.language import resolve
-        from ogrg_robot.train.ocid_fixture import geometric_grasps
+        from ogrg_robot.sim.ocid_fixture import geometric_grasps
 
         target = resolve(instruction, self.rig.truth.objects())
         mask = frame.segmentation == target

@@ -8,17 +8,16 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from drivers.sim import textures
-from drivers.sim.arm import SimArm
-from drivers.sim.camera import SimCamera, covers_workspace, look_down_pose
-from drivers.sim.gripper import SoftGripper
-from drivers.sim.rig import open_sim_rig
-from drivers.sim.world import SimWorld
 from ogrg_robot.errors import DriverError
 from ogrg_robot.hardware import JointTrajectory
 from ogrg_robot.rig import PANDA_HOME_Q, open_rig, sim_config
-from ogrg_robot.sim import catalog
-from ogrg_robot.sim.scene import WORKSPACE_X, WORKSPACE_Y, PlacedObject, SceneSpec
+from ogrg_robot.sim import catalog, textures
+from ogrg_robot.sim.arm import SimArm
+from ogrg_robot.sim.camera import SimCamera, covers_workspace, look_down_pose
+from ogrg_robot.sim.gripper import SoftGripper
+from ogrg_robot.sim.rig import open_sim_rig
+from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y, PlacedObject, SceneSpec
+from ogrg_robot.sim.world import SimWorld
 
 FEW_OBJECTS = (
     PlacedObject("mustard_bottle", 0.62, 0.10, 0.3),
@@ -210,7 +209,7 @@ def test_render_matches_the_pinhole_model_to_a_fraction_of_a_pixel(sim_world):
 def test_home_pose_does_not_occlude_the_workspace():
     rig = open_rig(sim_config(), seed=0, scene=SceneSpec(objects=FEW_OBJECTS))
     try:
-        world = rig.extras["world"]
+        world = rig.world
         np.testing.assert_allclose(rig.arm.joint_state().q, PANDA_HOME_Q, atol=2e-3)
         r = rig.camera.render()
         k = rig.camera.intrinsics
@@ -222,7 +221,7 @@ def test_home_pose_does_not_occlude_the_workspace():
         assert rig.truth is world and {o.name for o in world.objects()} == {o.name for o in FEW_OBJECTS}
     finally:
         rig.close()
-        rig.extras["world"].close()
+        rig.world.close()
 
 
 def test_follow_ends_within_tolerance_and_records_sim_time(sim_world):
@@ -365,9 +364,9 @@ def test_textured_body_attached_to_the_hand_is_rendered(sim_world):
 
 
 def test_background_textures_are_deterministic_and_split():
-    assert len(textures.TRAIN_TEXTURES) >= 20 and len(textures.HELDOUT_TEXTURES) >= 10
-    assert not set(textures.TRAIN_TEXTURES) & set(textures.HELDOUT_TEXTURES)
-    images = {i: textures.texture_image(i, size=64) for i in [*textures.TRAIN_TEXTURES, *textures.HELDOUT_TEXTURES]}
+    assert len(textures.TRAIN_BACKGROUNDS) >= 20 and len(textures.HELDOUT_BACKGROUNDS) >= 10
+    assert not set(textures.TRAIN_BACKGROUNDS) & set(textures.HELDOUT_BACKGROUNDS)
+    images = {i: textures.texture_image(i, size=64) for i in [*textures.TRAIN_BACKGROUNDS, *textures.HELDOUT_BACKGROUNDS]}
     np.testing.assert_array_equal(textures.texture_image(7, size=64), images[7])
     keys = list(images)
     for a in range(len(keys)):
@@ -385,7 +384,7 @@ def test_scene_background_changes_the_table_only(sim_world):
     camera = SimCamera(sim_world)
     sim_world.load_scene(spec)
     a = camera.capture()
-    sim_world.load_scene(SceneSpec(objects=FEW_OBJECTS[:2], background=textures.HELDOUT_TEXTURES[0]))
+    sim_world.load_scene(SceneSpec(objects=FEW_OBJECTS[:2], background=textures.HELDOUT_BACKGROUNDS[0]))
     b = camera.capture()
     table = a.segmentation == -1
     assert np.abs(a.rgb[table].astype(int) - b.rgb[table]).mean() > 5

@@ -19,6 +19,8 @@ from typing import Iterable
 
 import numpy as np
 
+JAW_SIZE_M = 0.02  # the jaw size of a grasp rectangle, metres: the fin-ray finger's width
+
 
 def wrap_half_turn(angle: float | np.ndarray) -> float | np.ndarray:
     """An angle in radians folded into [-pi/2, pi/2): grasps are symmetric under a half turn."""

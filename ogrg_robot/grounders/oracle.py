@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import RGBDFrame
+from ogrg_robot.language import resolve
 from ogrg_robot.perception import Grounding, SceneTruth
 from ogrg_robot.sim import catalog
-from ogrg_robot.sim.language import resolve
 
 
 class OracleGrounder:

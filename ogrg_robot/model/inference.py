@@ -31,9 +31,9 @@ import re
 from pathlib import Path
 
 import numpy as np
+import torch
 from scipy import ndimage
 from scipy.special import expit  # a sigmoid that does not overflow on large logits
-import torch
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import RGBDFrame
@@ -84,8 +84,8 @@ class OGRGGrounder:
     def _ground_relation(self, frame: RGBDFrame, instruction: str) -> Grounding | None:
         """A Rel instruction as its reference and target noun, related by their positions; None when
         ``instruction`` is no Rel instruction or either noun finds nothing (the network's own answer then)."""
+        from ogrg_robot import language
         from ogrg_robot.grasp.geometric import mask_position
-        from ogrg_robot.sim import language
 
         try:
             query = language.parse(instruction)
@@ -199,7 +199,7 @@ def flipped(image: np.ndarray, view: str) -> np.ndarray:
 # Rel instructions ("the mustard bottle below the sponge"). "geometric" (the default): the network grounds the
 # reference ("the sponge") and the target's noun ("the mustard bottle", which lights up each instance of it),
 # and the relation is applied to their base-frame positions from depth, as the instruction language defines
-# it (ogrg_robot.sim.language): the candidate that fits it best is the mask. "network": the paper's end-to-end
+# it (ogrg_robot.language): the candidate that fits it best is the mask. "network": the paper's end-to-end
 # grounding of the whole instruction. Chosen on the validation scenes: see the README (Results).
 RELATIONS = ("geometric", "network")
 MIN_REGION_SHARE = 2.5e-4  # of the frame: a smaller region of the noun's mask is a speck, not a candidate

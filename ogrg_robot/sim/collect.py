@@ -111,7 +111,7 @@ class SceneCollector:
 
         self.cfg = cfg
         self.rig = open_rig(sim_config())
-        self.world = self.rig.extras["world"]
+        self.world = self.rig.world
         self.kinematics = ArmKinematics()
         self.limits = limits_for("panda")
 
@@ -124,7 +124,8 @@ class SceneCollector:
         return path
 
     def collect_scene(self, index: int) -> dict[str, np.ndarray]:
-        from ogrg_robot.sim import language, scenes
+        from ogrg_robot import language
+        from ogrg_robot.sim import scenes
 
         rng = np.random.default_rng([self.cfg.seed, index])
         spec = self._scene(rng)
@@ -187,7 +188,7 @@ class SceneCollector:
         )
 
     def _background(self, rng: np.random.Generator) -> int:
-        from ogrg_robot.sim.scene import HELDOUT_BACKGROUNDS, TRAIN_BACKGROUNDS
+        from ogrg_robot.sim.textures import HELDOUT_BACKGROUNDS, TRAIN_BACKGROUNDS
 
         pool = TRAIN_BACKGROUNDS if self.cfg.backgrounds == "train" else HELDOUT_BACKGROUNDS
         return int(rng.choice(list(pool)))

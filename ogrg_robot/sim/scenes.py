@@ -26,7 +26,7 @@ import numpy as np
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.perception import SceneObject
 from ogrg_robot.sim import catalog
-from ogrg_robot.sim.scene import WORKSPACE_X, WORKSPACE_Y, PlacedObject, SceneSpec
+from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y, PlacedObject, SceneSpec
 
 MIN_GAP = 0.01  # m between footprints
 FINGER_REACH = 0.075  # m from the grasp centre: the open Panda fingers' outer faces (0.07) + 5 mm

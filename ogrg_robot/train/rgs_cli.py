@@ -152,7 +152,7 @@ def rgs_eval_command(
 def rgs_fixture_command(out: Path, scenes: int = 24, seed: int = 0, renderer: str = "auto",
                         version: str = "multiple", grasp_labels: str = "auto", attempts_per_target: int = 6) -> int:
     """Write a small SIMULATED data set in the OCID-VLG layout (for trying the pipeline without the data set)."""
-    from ogrg_robot.train.ocid_fixture import write_fixture
+    from ogrg_robot.sim.ocid_fixture import write_fixture
 
     summary = write_fixture(out, scenes=scenes, seed=seed, renderer=renderer, version=version,
                             grasp_labels=grasp_labels, attempts_per_target=attempts_per_target)

@@ -6,16 +6,32 @@ rig config and the options the CLI passes (``seed``, ``scene`` ...).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from drivers.sim.arm import SimArm
-from drivers.sim.camera import SimCamera
-from drivers.sim.gripper import SoftGripper
-from drivers.sim.world import SimWorld
 from ogrg_robot.rig import Rig, RigConfig
-from ogrg_robot.sim.scene import SceneSpec
+from ogrg_robot.sim.arm import SimArm
+from ogrg_robot.sim.camera import SimCamera
+from ogrg_robot.sim.gripper import SoftGripper
+from ogrg_robot.sim.spec import SceneSpec
+from ogrg_robot.sim.world import SimWorld
+
+
+@dataclass
+class SimRig(Rig):
+    """A rig whose devices live in one simulated world, which also knows the scene's ground truth."""
+
+    world: SimWorld = field(kw_only=True)
+
+    @property
+    def truth(self) -> SimWorld:
+        return self.world
+
+    def close(self) -> None:
+        super().close()
+        self.world.close()
 
 
 def open_sim_rig(
@@ -25,12 +41,12 @@ def open_sim_rig(
     camera_size: tuple[int, int] = (320, 240),
     T_base_camera: np.ndarray | None = None,
     **_: Any,
-) -> Rig:
+) -> SimRig:
     """Build the world, put the arm at ``config.home_q`` with the gripper open, load ``scene``.
 
     ``scene`` None gives an empty table. ``seed`` seeds the camera's optional noise; the
     scene's own randomness comes from ``scene.seed``. ``T_base_camera`` None gives the
-    default top-down camera (see drivers.sim.camera.look_down_pose).
+    default top-down camera (see ogrg_robot.sim.camera.look_down_pose).
     """
     world = SimWorld(seed=seed)
     try:
@@ -47,4 +63,4 @@ def open_sim_rig(
     except BaseException:
         world.close()
         raise
-    return Rig(config, arm, gripper, camera, truth=world, extras={"world": world})
+    return SimRig(config, arm, gripper, camera, world=world)

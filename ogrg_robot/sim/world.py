@@ -21,7 +21,7 @@ from ogrg_robot.assets import panda_urdf_path
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.perception import SceneObject
 from ogrg_robot.sim import catalog
-from ogrg_robot.sim.scene import SceneSpec
+from ogrg_robot.sim.spec import SceneSpec
 
 TIME_STEP = 1.0 / 240.0
 GRAVITY = -9.81
@@ -61,7 +61,7 @@ class SimWorld:
     time_step = TIME_STEP
 
     def __init__(self, seed: int = 0) -> None:
-        from drivers.sim.quiet import import_pybullet
+        from ogrg_robot.sim.quiet import import_pybullet
 
         p = import_pybullet()
 
@@ -203,8 +203,8 @@ class SimWorld:
         return body
 
     def set_background(self, index: int) -> None:
-        """Put background texture ``index`` (see drivers.sim.textures) on the table top."""
-        from drivers.sim import textures
+        """Put background texture ``index`` (see ogrg_robot.sim.textures) on the table top."""
+        from ogrg_robot.sim import textures
 
         index = int(index)
         if index not in self._texture_ids:

@@ -1,7 +1,7 @@
 """Procedural table-top textures: wood, checker, noise, stripes, tiles and speckle, in muted colours.
 
-Texture ``i`` is a deterministic function of ``i``. Indices in ``TRAIN_TEXTURES`` are for
-data collection and training; ``HELDOUT_TEXTURES`` are never used in training and serve
+Texture ``i`` is a deterministic function of ``i``. Indices in ``TRAIN_BACKGROUNDS`` are for
+data collection and training; ``HELDOUT_BACKGROUNDS`` are never used in training and serve
 the unseen-background evaluation. Colours are kept muted (low saturation, mid brightness)
 so that the catalog's saturated objects stay visible on every background.
 
@@ -18,8 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-TRAIN_TEXTURES = range(0, 20)
-HELDOUT_TEXTURES = range(20, 30)
+# The one background split: collection and training draw from TRAIN_BACKGROUNDS; the unseen-background
+# evaluation uses only HELDOUT_BACKGROUNDS.
+TRAIN_BACKGROUNDS = range(0, 20)
+HELDOUT_BACKGROUNDS = range(20, 30)
 SIZE = 512  # pixels per side; the texture spans the whole table top
 VERSION = 1  # bump when the generators change, so stale cached files are not reused
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ogrg_robot.hardware import Camera, CameraIntrinsics, RGBDFrame
-from ogrg_robot.sim.scene import WORKSPACE_X, WORKSPACE_Y
+from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
 
 # Straight down over the workspace centre.
 DEFAULT_POSITION = (0.55, 0.0, 0.75)

@@ -14,11 +14,6 @@ from dataclasses import dataclass, field
 WORKSPACE_X = (0.38, 0.72)
 WORKSPACE_Y = (-0.18, 0.18)
 
-# Background texture indices (drivers.sim.textures renders them): training scenes use the
-# first range; the unseen-background evaluation uses only the held-out one.
-TRAIN_BACKGROUNDS = range(0, 20)
-HELDOUT_BACKGROUNDS = range(20, 30)
-
 
 @dataclass(frozen=True)
 class PlacedObject:
@@ -31,7 +26,7 @@ class PlacedObject:
 @dataclass(frozen=True)
 class SceneSpec:
     objects: tuple[PlacedObject, ...]
-    background: int = 0  # texture index; see drivers.sim.textures
+    background: int = 0  # texture index; see ogrg_robot.sim.textures
     seed: int = 0  # seeds whatever the simulator randomises while building (drops, settling)
     drop_height: float = 0.0  # > 0: objects fall from this height (the paper's "dropped at random")
     tags: dict = field(default_factory=dict, hash=False, compare=False)

@@ -2,7 +2,7 @@
 
 It lets the OCID-VLG loader, RGS training and evaluation run without the real data set.
 Nothing in it is OCID-VLG: scenes are catalog objects on a table seen from above, the
-referring expressions come from ``ogrg_robot.sim.language`` (the paper's four kinds), and the
+referring expressions come from ``ogrg_robot.language`` (the paper's four kinds), and the
 grasp rectangles from the target's mask, optionally checked by simulated picks (below).
 ``fixture.json`` at the root says so.
 
@@ -30,18 +30,18 @@ from typing import Callable
 
 import numpy as np
 
-from ogrg_robot.grasp.rectangles import GraspRect
+from ogrg_robot.grasp.rectangles import JAW_SIZE_M, GraspRect
 from ogrg_robot.hardware import CameraIntrinsics
 from ogrg_robot.perception import SceneObject
 from ogrg_robot.sim import catalog
-from ogrg_robot.sim.scene import WORKSPACE_X, WORKSPACE_Y, PlacedObject, SceneSpec
+from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y, PlacedObject, SceneSpec
+from ogrg_robot.sim.textures import TRAIN_BACKGROUNDS
 
 OCID_SIZE = (480, 640)  # (H, W)
-CAMERA_POSITION = (0.55, 0.0, 0.75)  # straight down over the workspace centre, as drivers.sim.camera
+CAMERA_POSITION = (0.55, 0.0, 0.75)  # straight down over the workspace centre, as ogrg_robot.sim.camera
 CAMERA_VFOV_DEG = 36.0
 GRIPPER_OPENING_M = 0.08
 FINGER_MARGIN_M = 0.008
-JAW_SIZE_M = 0.02
 
 
 @dataclass
@@ -183,7 +183,7 @@ def render_sim_factory(size: tuple[int, int] = OCID_SIZE) -> Callable[[SceneSpec
     from ogrg_robot.rig import open_rig, sim_config
 
     rig = open_rig(sim_config(), camera_size=(size[1], size[0]))
-    world = rig.extras.get("world")
+    world = rig.world
 
     def render(spec: SceneSpec, seed: int) -> RenderedScene:
         import cv2
@@ -226,7 +226,7 @@ class SimGraspExecutor:
         from ogrg_robot.motion.limits import limits_for
 
         self.rig = rig
-        self.world = rig.extras["world"]
+        self.world = rig.world
         self.kinematics = ArmKinematics()
         self.limits = limits_for(getattr(rig.arm, "model", "panda"))
         self.attempts = 0
@@ -385,11 +385,11 @@ def _fingers_free(rect: GraspRect, instances: np.ndarray, h: int, w: int, backgr
 def describe(objects: list[SceneObject], target: SceneObject, rng: np.random.Generator) -> str:
     """A referring expression that singles out ``target`` among ``objects``.
 
-    Uses ``ogrg_robot.sim.language`` when it is installed; otherwise a few templates built
+    Uses ``ogrg_robot.language`` when it is installed; otherwise a few templates built
     on category, colour and left/right/front/back (the image top is the table's far side).
     """
     try:
-        from ogrg_robot.sim import language
+        from ogrg_robot import language
 
         ins = language.generate(objects, rng, targets=[target.instance_id])
         if ins is not None:
@@ -482,7 +482,7 @@ def write_fixture(
         for k in range(scenes):
             scene_rng = np.random.default_rng([seed, k])
             spec = sample_scene(scene_rng, int(scene_rng.integers(objects_per_scene[0], objects_per_scene[1] + 1)),
-                                background=int(scene_rng.integers(20)))
+                                background=int(scene_rng.choice(list(TRAIN_BACKGROUNDS))))
             scene = render(spec, int(scene_rng.integers(1 << 31)))
             intrinsics = scene.intrinsics.to_dict()
             seq, name = f"sim/table/top/seq{k // 4:02d}", f"result_{k:05d}.png"
@@ -537,7 +537,7 @@ def write_fixture(
                    f"({executor.successes} of {executor.attempts} attempts lifted)")
     (root / "fixture.json").write_text(json.dumps({
         "what": "SIMULATED scenes in the OCID-VLG layout; not OCID-VLG data",
-        "generator": "ogrg_robot.train.ocid_fixture.write_fixture",
+        "generator": "ogrg_robot.sim.ocid_fixture.write_fixture",
         "renderer": renderer_name,
         "grasp_labels": labels_text,
         "seed": seed,

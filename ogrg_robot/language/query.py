@@ -1,0 +1,114 @@
+"""What an instruction means: a noun, and where the object is (a cell, an extreme or a relation)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ogrg_robot.sim import catalog
+from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
+
+KINDS = ("attr_cls", "attr_base", "abs", "rel")
+
+Workspace2D = tuple[tuple[float, float], tuple[float, float]]
+DEFAULT_WORKSPACE: Workspace2D = (WORKSPACE_X, WORKSPACE_Y)
+
+
+REL_WORDS = {
+    "above": ("above",),
+    "below": ("below", "under", "beneath"),
+    "left": ("to the left of", "left of", "on the left of"),
+    "right": ("to the right of", "right of", "on the right of"),
+    "upper_left": ("to the upper left of", "upper left of", "to the top left of"),
+    "upper_right": ("to the upper right of", "upper right of", "to the top right of"),
+    "lower_left": ("to the lower left of", "lower left of", "to the bottom left of"),
+    "lower_right": ("to the lower right of", "lower right of", "to the bottom right of"),
+    "nearest": ("nearest to", "closest to", "next to"),
+}
+
+EXAMPLE = "pass the mustard bottle below the sponge"
+
+
+@dataclass(frozen=True)
+class Instruction:
+    text: str
+    kind: str  # one of KINDS
+    target: int  # instance id of the named object
+    reference: int | None = None  # instance id of the reference object (rel only)
+
+
+# --- what an instruction means ---------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Noun:
+    """The attributes an instruction says; None = not said."""
+
+    category: str | None = None
+    colour: str | None = None
+    shape: str | None = None
+
+    @property
+    def said(self) -> bool:
+        return any(v is not None for v in (self.category, self.colour, self.shape))
+
+    def matches(self, name: str) -> bool:
+        obj = catalog.get(name)
+        return (
+            (self.category is None or obj.category == self.category)
+            and (self.colour is None or obj.colour == self.colour)
+            and (self.shape is None or obj.shape == self.shape)
+        )
+
+    def text(self) -> str:
+        words = [w for w in (self.colour, self.shape, self.category) if w is not None]
+        if self.category is None:
+            words.append("object")
+        return " ".join(words)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A workspace cell, or a whole row (col None) or column (row None)."""
+
+    row: str | None  # top, middle, bottom
+    col: str | None  # left, center, right
+
+    def text(self) -> str:
+        if self.col is None:
+            return f"in the {self.row} row of the workspace"
+        if self.row is None:
+            return f"in the {self.col} column of the workspace"
+        return f"at the {self.row} {self.col} of the workspace"
+
+
+@dataclass(frozen=True)
+class Extreme:
+    side: str  # left, right, top, bottom
+
+
+@dataclass(frozen=True)
+class Relation:
+    direction: str  # a key of SECTORS, or "nearest"
+    reference: Noun
+
+    def text(self) -> str:
+        word = "nearest to" if self.direction == "nearest" else REL_WORDS[self.direction][0]
+        return f"{word} the {self.reference.text()}"
+
+
+Where = Cell | Extreme | Relation
+
+
+@dataclass(frozen=True)
+class Query:
+    noun: Noun
+    where: Where | None = None
+
+    def text(self) -> str:
+        """A canonical wording, for messages."""
+        if isinstance(self.where, Extreme):
+            return f"the {self.where.side}most {self.noun.text()}"
+        base = f"the {self.noun.text()}"
+        return base if self.where is None else f"{base} {self.where.text()}"
+
+
