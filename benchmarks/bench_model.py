@@ -71,18 +71,21 @@ def timed(fn, repeats: int, warmup: int) -> tuple[float, float]:
 def bench_preset(name: str, repeats: int, warmup: int, views: str) -> dict:
     from ogrg_robot.model.backbones import load_tokenizer
     from ogrg_robot.model.config import preset_config
-    from ogrg_robot.model.inference import MGNGraspPredictor, OGRGGrounder
+    from ogrg_robot.model.inference import OGRGGrounder
+    from ogrg_robot.model.inference_config import InferenceConfig
     from ogrg_robot.model.info import example_inputs, measure
     from ogrg_robot.model.mgn import build_mgn
+    from ogrg_robot.model.mgn_grasp import MGNGraspPredictor
     from ogrg_robot.model.ogrg import build_ogrg
+    from ogrg_robot.model.views import with_views
     from ogrg_robot.perception import Grounding
 
     config = preset_config(name, "rga")
     info = measure(config)
     model = build_ogrg(config, load_pretrained=config.text.source is not None).eval()
     mgn = build_mgn(config.mgn).eval()
-    grounder = OGRGGrounder(model, load_tokenizer(config.text), config)
-    grounder.views = views
+    grounder = with_views(OGRGGrounder(model, load_tokenizer(config.text), config,
+                                       inference=InferenceConfig(views=views)))
     predictor = MGNGraspPredictor(mgn, config)
     frame = synthetic_frame()
     block = np.zeros(frame.depth.shape, bool)

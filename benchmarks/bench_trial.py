@@ -1,8 +1,8 @@
 """Per-phase time of simulated trials: perceive, ground, grasp, plan, execute, and perception -> planned motion.
 
 Run: python benchmarks/bench_trial.py [--trials 10] [--grounder oracle|model] [--grasp geometric|mgn]
-                                     [--views flips|mirror|none] [--region-rule mean|mass] [--relations geometric|network]
-                                     [--mgn-pick checked|argmax]
+                                     [--views flips|mirror|none] [--region-rule mean|mass]
+                                     [--relations geometric|network] [--mgn-pick checked|argmax]
 Uses the cases of `ogrg eval --protocol mixed` (seed 1000) and stops each trial after the lift
 check, as the evaluation does. "execute" is simulated time stepped as fast as the CPU allows,
 not robot time. Prints medians and 90th percentiles; nothing is asserted. This machine's speed
@@ -25,7 +25,7 @@ def main() -> None:
     parser.add_argument("--grounder", default="auto", help="auto (shipped model if present), model or oracle")
     parser.add_argument("--grasp", default="auto", help="auto, mgn or geometric")
     parser.add_argument("--views", default=None, help="the grounder's test-time views: flips (default), mirror or none")
-    parser.add_argument("--region-rule", default=None, help="the mask region kept: mean (default) or mass")
+    parser.add_argument("--region-rule", default="mean", help="the mask region kept: mean (default) or mass")
     parser.add_argument("--relations", default=None, help="Rel instructions: geometric (default) or network")
     parser.add_argument("--mgn-pick", default="checked", help="checked (default) or argmax")
     args = parser.parse_args()
@@ -35,17 +35,17 @@ def main() -> None:
 
     from ogrg_robot import language
     from ogrg_robot import services as svc
-    from ogrg_robot.errors import DriverError
-    from ogrg_robot.evaluate import mixed_cases
-    from ogrg_robot.loop import method_name, run_trial
-    from ogrg_robot.rig import PANDA_HOME_Q, open_rig, sim_config
+    from ogrg_robot.evaluate import mixed_cases, open_eval_rig
+    from ogrg_robot.loop import TrialAborted, method_name, run_trial
+    from ogrg_robot.model.inference_config import InferenceConfig
+    from ogrg_robot.rig import PANDA_HOME_Q
 
+    inference = InferenceConfig(views=args.views, relations=args.relations, region_rule=args.region_rule,
+                                mgn_pick=args.mgn_pick)
     ceiling_before = matmul_gflops()
-    rig = open_rig(sim_config())
+    rig = open_eval_rig()
     world = rig.world
-    choice = svc.resolve_choice(args.grounder, args.grasp, "rga")
-    services = svc.eval_services(rig, choice, views=args.views, mgn_pick=args.mgn_pick, region_rule=args.region_rule,
-                                 relations=args.relations)
+    services = svc.build_services(rig, svc.resolve_choice(args.grounder, args.grasp, "rga"), inference=inference)
     phases: dict[str, list[float]] = {}
     to_plan: list[float] = []
     successes = 0
@@ -54,9 +54,11 @@ def main() -> None:
         world.start_case(case.spec, np.asarray(PANDA_HOME_Q))
         instruction = language.generate(rig.truth.objects(), np.random.default_rng([1000, case.index, 1]),
                                         kind=case.kind)
+        if instruction is None:
+            continue  # no unique description of this kind in the scene: the evaluation skips it too
         try:
             outcome = run_trial(rig, services, instruction.text, until_verify=True)
-        except DriverError as exc:  # a simulated collision: the attempt failed, its phases still count
+        except TrialAborted as exc:  # a simulated collision: the attempt failed, its phases still count
             outcome = exc.outcome
         if case.index == 0:
             continue  # warm-up: first model call, caches

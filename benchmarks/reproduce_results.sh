@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Reproduces the README's results tables and the shipped `tiny` checkpoints on a CPU machine.
+# Reproduces the tables in docs/results.md (and the figures in docs/experiments.md) and the shipped `tiny`
+# checkpoints on a CPU machine.
 # Every step resumes where it stopped (collect skips written scenes; train --resume continues).
 # Takes about 7 hours on 2 idle cores (stage 4 of the grounding alone is 1.8, stages 5 and 6 about 1 each); outputs go under runs/ (git-ignored).
 set -euo pipefail
@@ -103,7 +104,8 @@ $V --relations network --checkpoint runs/export/tiny-pos-rga-17k.safetensors --m
 #    on 600 validation cases of the grasp protocol.
 $V --checkpoint runs/export/tiny-pos-rga-17k.safetensors --mask-threshold 0.4 --json runs/eval-val-shipped-rel-geometric.json
 $OGRG eval --protocol paper --cases 600 --seed 2000 --grounder model --grasp mgn --json runs/eval-val-paper-geometric.json
-#    Stage 6, tried and stopped by hand at about half its steps (so no README figure): flipped training samples
+#    Stage 6, tried and stopped by hand at about half its steps (no figure in docs/results.md; docs/experiments.md
+#    quotes the stopped runs): flipped training samples
 #    from the shipped weights, beside a control run without them; export the last checkpoints and compare them
 #    on the validation scenes as above (--relations network).
 for run in aug ctl; do
@@ -138,8 +140,8 @@ $G --region-rule mass --json runs/eval-grounding-geo-mass.json
 $G --views mirror --json runs/eval-grounding-geo-mirror.json
 $G --views none --json runs/eval-grounding-geo-none.json
 $G --all-regions --json runs/eval-grounding-geo-all.json
-# the rows below ran with the network's own relations (the earlier default); the README's figures for all but the
-# first of them were measured on an earlier collection of test-spatial, which today's command no longer writes
+# the rows below ran with the network's own relations (the earlier default); docs/results.md has the first of them,
+# docs/experiments.md the others, measured on an earlier collection of test-spatial, which the same command no longer writes
 $G --relations network --json runs/eval-grounding-shipped-mean.json
 $G --relations network --region-rule mass --json runs/eval-grounding-shipped-flips.json   # the region holding the most probability
 $G --relations network --views mirror --json runs/eval-grounding-shipped-mirror.json   # the shipped inference before (two views)
@@ -187,7 +189,7 @@ $OGRG eval --protocol mixed --cases 60 --grasp rgs --views mirror --workers 2 --
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --workers 2 --json runs/eval-mixed-mgn-geometric.json
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --relations network --workers 2 --json runs/eval-mixed-mgn-checked.json
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --relations network --workers 2 --region-rule mass --json runs/eval-mixed-mgn-mass.json
-# speed (the README's speed table; this machine's speed varies between runs, so run them alternately to compare)
+# speed (the speed table of docs/results.md; this machine's speed varies between runs, so run them alternately to compare)
 $PY benchmarks/bench_model.py
 $PY benchmarks/bench_model.py --presets tiny --views none
 for relations in geometric network; do

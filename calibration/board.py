@@ -7,6 +7,7 @@ seen from -z, so a camera facing the board looks along +z of the board frame.
 
 from __future__ import annotations
 
+import dataclasses
 import struct
 import zlib
 from dataclasses import dataclass
@@ -15,27 +16,19 @@ from pathlib import Path
 import numpy as np
 
 from ogrg_robot.errors import OgrgError
+from ogrg_robot.rig import CalibrationBoard
 
 MM_PER_INCH = 25.4
 
 
 @dataclass(frozen=True)
-class BoardSpec:
-    """A ChArUco board: ``squares_x`` x ``squares_y`` squares of ``square_length`` metres."""
+class BoardSpec(CalibrationBoard):
+    """A ChArUco board (the fields and checks of a rig file's ``[calibration_board]``), with its geometry and OpenCV board."""
 
-    squares_x: int = 5
-    squares_y: int = 7
-    square_length: float = 0.03
-    marker_length: float = 0.022
-    dictionary: str = "DICT_5X5_100"
-
-    def __post_init__(self) -> None:
-        if self.squares_x < 2 or self.squares_y < 2:
-            raise OgrgError(f"a ChArUco board needs at least 2x2 squares, got {self.squares_x}x{self.squares_y}")
-        if not 0.0 < self.marker_length < self.square_length:
-            raise OgrgError(
-                f"board marker_length {self.marker_length} m must be positive and below square_length {self.square_length} m"
-            )
+    @classmethod
+    def of(cls, board: CalibrationBoard) -> "BoardSpec":
+        """The board a rig file describes."""
+        return cls(**dataclasses.asdict(board))
 
     @property
     def size(self) -> tuple[float, float]:

@@ -11,12 +11,22 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
 import numpy as np
 import typer
 
 from ogrg_robot.errors import OgrgError
+
+if TYPE_CHECKING:
+    from calibration.board import BoardSpec
+    from calibration.collect import Collection, Sampler
+    from calibration.file import Calibration
+    from calibration.sim_board import SimBoard
+    from calibration.solve import HandEyeResult
+    from ogrg_robot.motion.kinematics import ArmKinematics
+    from ogrg_robot.motion.limits import ArmLimits
+    from ogrg_robot.rig import Rig, RigConfig
 
 app = typer.Typer(
     invoke_without_command=True,
@@ -32,10 +42,10 @@ SIM_START_DISTANCE = 0.45  # m from the simulated camera to the board at the sta
 class CalibrationRun:
     """What `ogrg calibrate` found, for printing and for tests."""
 
-    calibration: object  # calibration.file.Calibration
+    calibration: Calibration
     path: Path | None
-    collection: object  # calibration.collect.Collection
-    result: object  # calibration.solve.HandEyeResult
+    collection: Collection
+    result: HandEyeResult
     seconds: float
     truth_error: tuple[float, float] | None = None  # sim only: (mm, deg) from the true camera pose
     verify: dict | None = None
@@ -52,26 +62,15 @@ def _parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def rig_board(config) -> "BoardSpec":
-    """The board a real rig uses: the rig file's [calibration_board] table, else the default board."""
-    import tomllib
-
+def rig_board(config: RigConfig) -> BoardSpec:
+    """The board a real rig uses: the rig file's [calibration_board] (the default board when it has none)."""
     from calibration.board import BoardSpec
 
-    if config.source is None:
-        return BoardSpec()
-    table = tomllib.loads(Path(config.source).read_text()).get("calibration_board")
-    if table is None:
-        return BoardSpec()
-    defaults = BoardSpec().to_dict()
-    unknown = set(table) - set(defaults)
-    if unknown:
-        raise OgrgError(f"rig file {config.source}: [calibration_board] has unknown key(s) {', '.join(sorted(unknown))}; "
-                        f"known: {', '.join(defaults)}")
-    return BoardSpec.from_dict({**defaults, **table})
+    return BoardSpec.of(config.calibration_board)
 
 
-def sim_start_configuration(rig, board_mount, kinematics, limits, distance: float = SIM_START_DISTANCE) -> np.ndarray:
+def sim_start_configuration(rig: Rig, board_mount: SimBoard, kinematics: ArmKinematics, limits: ArmLimits,
+                            distance: float = SIM_START_DISTANCE) -> np.ndarray:
     """A configuration that shows the simulated board in the middle of the camera's view.
 
     It plays the operator who puts the board in view before an automatic run, so it may
@@ -95,20 +94,6 @@ def sim_start_configuration(rig, board_mount, kinematics, limits, distance: floa
     return ik.q
 
 
-def open_uncalibrated_rig(config, **options):
-    """Open the rig without applying (or requiring) its calibration: calibrating is how one gets it.
-
-    ``open_rig`` applies the rig's calibration unless told ``use_calibration=False``.
-    """
-    import inspect
-
-    from ogrg_robot.rig import open_rig
-
-    if "use_calibration" in inspect.signature(open_rig).parameters:
-        return open_rig(config, use_calibration=False, **options)
-    return open_rig(config, **options)
-
-
 def run_calibration(
     rig_spec: str = "sim",
     poses: int = 15,
@@ -127,34 +112,35 @@ def run_calibration(
 
     On a real rig the automatic mode asks before the first motion unless ``assume_yes``.
     """
-    from calibration.board import BoardSpec
     from calibration.collect import Sampler, collect_automatic, collect_manual, move_to
     from calibration.detect import BoardDetector
     from calibration.file import Calibration, Residuals, default_calibration_path, save_calibration
     from calibration.solve import pose_error, solve_hand_eye
+    from ogrg_robot.hardware import RGBDFrame
     from ogrg_robot.motion.kinematics import ArmKinematics
     from ogrg_robot.motion.limits import limits_for
-    from ogrg_robot.rig import load_config
+    from ogrg_robot.rig import load_config, open_rig
+    from ogrg_robot.sim.rig import SimRig
 
     t0 = time.perf_counter()
     config = load_config(rig_spec)
+    # Opened without a calibration: making one is the point.
     if config.is_real:
-        rig = open_uncalibrated_rig(config)
+        rig = open_rig(config)
     else:
-        rig = open_uncalibrated_rig(config, seed=seed, camera_size=camera_size, T_base_camera=sim_T_base_camera)
+        rig = open_rig(config, seed=seed, camera_size=camera_size, T_base_camera=sim_T_base_camera)
     notes: list[str] = []
     try:
         kin = ArmKinematics()
-        limits = limits_for(getattr(rig.arm, "model", "panda"))
-        capture = None
-        sim_board = None
-        if not config.is_real:
+        limits = limits_for(rig.arm.model)
+        capture: Callable[[], RGBDFrame] | None = None
+        if isinstance(rig, SimRig):
             from calibration.sim_board import SimBoard
 
             sim_board = SimBoard(rig.world)
             board = sim_board.board
 
-            def capture():
+            def capture() -> RGBDFrame:
                 sim_board.sync()
                 return rig.camera.capture()
 
@@ -224,10 +210,12 @@ def run_calibration(
     return CalibrationRun(cal, path, collection, result, time.perf_counter() - t0, truth_error, verify_report, notes)
 
 
-def verify_calibration(rig, sampler, limits, T_base_camera, T_gripper_board, n: int, seed: int = 1,
-                       log: Callable[[str], None] = print) -> dict:
+def verify_calibration(rig: Rig, sampler: Sampler, limits: ArmLimits, T_base_camera: np.ndarray,
+                       T_gripper_board: np.ndarray, n: int, seed: int = 1,
+                       log: Callable[[str], None] = print) -> dict[str, float]:
     """Move to ``n`` fresh poses; compare the board pose predicted by the calibration with the one seen."""
     from calibration.collect import ViewPlanner, move_to
+    from calibration.detect import BoardObservation
     from calibration.solve import inv, pose_error
 
     kin = sampler.kinematics
@@ -239,7 +227,7 @@ def verify_calibration(rig, sampler, limits, T_base_camera, T_gripper_board, n: 
     for i, q in enumerate(planner.plan(q_start, n, np.random.default_rng(seed + 1000), table_z=table_z)):
         move_to(rig, q, limits, kin, table_z, label=f"verification pose {i + 1}")
         s = sampler.sample(f"verify {i + 1}")
-        if not s.ok:
+        if not isinstance(s.result, BoardObservation):
             log(f"verify {i + 1}: rejected: {s.reason}")
             continue
         predicted = inv(T_base_camera) @ s.T_base_gripper @ T_gripper_board

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -23,7 +23,12 @@ from calibration.board import BoardSpec
 from calibration.detect import BoardDetector, BoardObservation, Rejection, project
 from calibration.solve import HandEyeSample, inv, make_T, solve_hand_eye
 from ogrg_robot.errors import OgrgError
-from ogrg_robot.hardware import RGBDFrame
+from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
+
+if TYPE_CHECKING:
+    from ogrg_robot.motion.kinematics import ArmKinematics
+    from ogrg_robot.motion.limits import ArmLimits
+    from ogrg_robot.rig import Rig, Workspace
 
 TABLE_CLEARANCE = 0.05  # m: board corners and fingertips stay this far above the table
 JOINT_MARGIN = 0.15  # rad: planned poses keep this far from every joint limit
@@ -56,12 +61,19 @@ class Sample:
 
     @property
     def reason(self) -> str | None:
-        return None if self.ok else self.result.reason
+        return self.result.reason if isinstance(self.result, Rejection) else None
 
     def hand_eye(self) -> HandEyeSample:
-        if not self.ok:
+        if not isinstance(self.result, BoardObservation):
             raise ValueError(f"sample {self.label} was rejected: {self.reason}")
         return HandEyeSample(self.T_base_gripper, self.result, self.label)
+
+    def outcome(self, reprojection: bool = True) -> str:
+        """What the sample saw, for the log: its corners (and reprojection error), or why it was rejected."""
+        if isinstance(self.result, Rejection):
+            return f"rejected: {self.result.reason}"
+        text = f"{self.result.corner_count} corners"
+        return text + f", {self.result.reprojection_px:.2f} px" if reprojection else text
 
 
 @dataclass
@@ -84,8 +96,8 @@ class Sampler:
     puts the board where the hand is.
     """
 
-    def __init__(self, rig, detector: BoardDetector, kinematics, capture: Callable[[], RGBDFrame] | None = None,
-                 settle_s: float = 0.0) -> None:
+    def __init__(self, rig: Rig, detector: BoardDetector, kinematics: ArmKinematics,
+                 capture: Callable[[], RGBDFrame] | None = None, settle_s: float = 0.0) -> None:
         self.rig = rig
         self.detector = detector
         self.kinematics = kinematics
@@ -104,7 +116,8 @@ class Sampler:
 # ----------------------------------------------------------------------------- motion
 
 
-def move_to(rig, q_goal: np.ndarray, limits, kinematics=None, table_z: float | None = None, label: str = "") -> None:
+def move_to(rig: Rig, q_goal: np.ndarray, limits: ArmLimits, kinematics: ArmKinematics | None = None,
+            table_z: float | None = None, label: str = "") -> None:
     """A jerk-limited joint move from the measured state to ``q_goal`` at the rig's speed scale.
 
     With ``kinematics`` and ``table_z`` the path is checked first: a move whose fingertips
@@ -134,13 +147,13 @@ class ViewPlanner:
     decide where the board goes, not the result.
     """
 
-    kinematics: object
-    limits: object
+    kinematics: ArmKinematics
+    limits: ArmLimits
     board: BoardSpec
-    intrinsics: object
+    intrinsics: CameraIntrinsics
     T_base_camera: np.ndarray
     T_gripper_board: np.ndarray
-    workspace: object = None
+    workspace: Workspace | None = None
     tilt_deg: tuple[float, float] = (15.0, 35.0)  # board normal away from the line of sight
     spin_deg: float = 45.0  # rotation about the line of sight, either way
     distance_jitter: float = 0.12  # fraction of the start distance
@@ -213,7 +226,7 @@ class ViewPlanner:
         plane_d = normal @ T_camera_board[:3, 3]
         polygon = board_uv.astype(np.float32).reshape(-1, 1, 2)
         k = self.intrinsics
-        poses: dict[str, np.ndarray] = {}
+        poses: dict[str, np.ndarray | None] = {}
         for frame, offset, radius in self.occluders:
             if frame not in poses:
                 try:
@@ -285,7 +298,7 @@ def _nearest_order(qs: list[np.ndarray], q_start: np.ndarray) -> list[np.ndarray
     return ordered
 
 
-def seed_configurations(kinematics, limits, q_start: np.ndarray) -> list[np.ndarray]:
+def seed_configurations(kinematics: ArmKinematics, limits: ArmLimits, q_start: np.ndarray) -> list[np.ndarray]:
     """Small rotations about the tool's own axes from ``q_start`` (enough for a rough solve)."""
     from scipy.spatial.transform import Rotation
 
@@ -305,9 +318,9 @@ def seed_configurations(kinematics, limits, q_start: np.ndarray) -> list[np.ndar
 
 
 def collect_automatic(
-    rig,
+    rig: Rig,
     sampler: Sampler,
-    limits,
+    limits: ArmLimits,
     n_poses: int = 15,
     seed: int = 0,
     log: Callable[[str], None] = print,
@@ -331,7 +344,7 @@ def collect_automatic(
         move_to(rig, q, limits, kin, table_z, label=f"seed pose {i + 1}")
         s = sampler.sample(f"seed {i + 1}")
         collection.samples.append(s)
-        log(f"seed {i + 1}: " + (f"{s.result.corner_count} corners" if s.ok else f"rejected: {s.reason}"))
+        log(f"seed {i + 1}: " + s.outcome(reprojection=False))
     move_to(rig, q_start, limits, kin, table_z, label="back to the start pose")
     rough = solve_hand_eye(collection.accepted, sampler.detector.board, sampler.detector.intrinsics,
                            drop_outliers=False, do_refine=True)
@@ -342,14 +355,13 @@ def collect_automatic(
         move_to(rig, q, limits, kin, table_z, label=f"calibration pose {i + 1}")
         s = sampler.sample(f"pose {i + 1}")
         collection.samples.append(s)
-        log(f"pose {i + 1}/{len(targets)}: " + (f"{s.result.corner_count} corners, {s.result.reprojection_px:.2f} px"
-                                                if s.ok else f"rejected: {s.reason}"))
+        log(f"pose {i + 1}/{len(targets)}: " + s.outcome())
     move_to(rig, q_start, limits, kin, table_z, label="back to the start pose")
     return collection, planner
 
 
 def collect_manual(
-    rig,
+    rig: Rig,
     sampler: Sampler,
     n_poses: int = 15,
     input: Callable[[str], str] = input,  # noqa: A002 - the builtin is the default on purpose
@@ -372,6 +384,5 @@ def collect_manual(
             continue
         s = sampler.sample(f"manual {len(collection.samples) + 1}")
         collection.samples.append(s)
-        log(f"{s.label}: " + (f"{s.result.corner_count} corners, {s.result.reprojection_px:.2f} px"
-                              if s.ok else f"rejected: {s.reason}"))
+        log(f"{s.label}: " + s.outcome())
     return collection

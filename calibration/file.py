@@ -38,12 +38,9 @@ import numpy as np
 from calibration.board import BoardSpec
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import CameraIntrinsics
+from ogrg_robot.rig import CalibrationWarning, CameraCalibration, RigConfig
 
 FORMAT_VERSION = 1
-
-
-class CalibrationWarning(UserWarning):
-    """A calibration that can be used but should be redone (stale, or made for another rig)."""
 
 
 @dataclass
@@ -290,7 +287,7 @@ def default_calibration_path(rig_name: str, root: Path | None = None) -> Path:
 # ----------------------------------------------------------------------------- use by a rig
 
 
-def calibration_warnings(cal: Calibration, config, now: datetime | None = None) -> list[str]:
+def calibration_warnings(cal: Calibration, config: RigConfig, now: datetime | None = None) -> list[str]:
     """What is doubtful about using ``cal`` on the rig ``config`` (empty when nothing is)."""
     out = []
     age = cal.age_days(now)
@@ -304,13 +301,11 @@ def calibration_warnings(cal: Calibration, config, now: datetime | None = None) 
             f"calibration {cal.path or ''} was made for rig '{cal.rig}', not '{config.name}': "
             f"recalibrate with `ogrg calibrate --rig {config.source or config.name}`"
         )
-    if cal.mode != "eye_to_hand":
-        out.append(f"calibration {cal.path or ''} is {cal.mode}; a fixed camera needs an eye_to_hand calibration")
     return [" ".join(w.split()) for w in out]
 
 
 def calibration_for_rig(
-    config,
+    config: RigConfig,
     now: datetime | None = None,
     warn: Callable[[str], None] | None = None,
 ) -> Calibration | None:
@@ -337,8 +332,6 @@ def calibration_for_rig(
             f"`ogrg calibrate --rig {config.source or config.name} --out {path}`"
         )
     cal = load_calibration(path)
-    if cal.mode == "eye_to_hand" and cal.T_base_camera is None:  # pragma: no cover - from_dict refuses it
-        raise OgrgError(f"calibration file {path} has no T_base_camera")
     if cal.mode != "eye_to_hand":
         raise OgrgError(
             f"calibration file {path} is an {cal.mode} calibration; rig '{config.name}' has a fixed camera: "
@@ -352,34 +345,24 @@ def calibration_for_rig(
     return cal
 
 
-def apply_calibration(
-    rig,
-    calibration: Calibration | None = None,
-    now: datetime | None = None,
+def calibrated_pose(
+    config: RigConfig,
     warn: Callable[[str], None] | None = None,
-) -> Calibration | None:
-    """Set ``rig.camera.T_base_camera`` from ``calibration``, by default the rig's own file.
+    *,
+    now: datetime | None = None,
+) -> CameraCalibration | None:
+    """The camera pose ``open_rig(config, calibration=...)`` applies: ``calibration_for_rig``'s, checked the same way.
 
-    Without ``calibration`` it is read and checked by ``calibration_for_rig`` (a real rig
-    without one raises OgrgError). On the simulated rig this moves the simulated camera to
-    the file's pose, since it renders from ``T_base_camera``.
-    Returns the calibration applied, or None (simulated rig without a file: unchanged).
-    The pose does not depend on the stream's resolution, but a change of aspect ratio hints
-    at another camera or mode than the one calibrated: that is warned about.
+    None for the simulated rig without a calibration file (its camera keeps its own pose).
     """
-    cal = calibration if calibration is not None else calibration_for_rig(rig.config, now=now, warn=warn)
+    cal = calibration_for_rig(config, now=now, warn=warn)
     if cal is None:
         return None
-    k = rig.camera.intrinsics
-    if cal.intrinsics is not None and cal.intrinsics.width * k.height != cal.intrinsics.height * k.width:
-        message = (
-            f"calibration {cal.path} was made at {cal.intrinsics.width}x{cal.intrinsics.height} but rig "
-            f"'{rig.name}' streams {k.width}x{k.height}: check it is the same camera, or recalibrate"
-        )
-        if warn is not None:
-            warn(message)
-        else:
-            warnings.warn(message, CalibrationWarning, stacklevel=2)
-    rig.camera.T_base_camera = np.array(cal.T_base_camera, dtype=float)
-    rig.extras["calibration"] = cal
-    return cal
+    assert cal.T_base_camera is not None  # an eye-to-hand calibration has one (from_dict refuses it otherwise)
+    k = cal.intrinsics
+    return CameraCalibration(
+        T_base_camera=np.array(cal.T_base_camera, dtype=float),
+        width=None if k is None else k.width,
+        height=None if k is None else k.height,
+        source=cal.path,
+    )

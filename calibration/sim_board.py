@@ -1,8 +1,9 @@
 """A textured ChArUco plate on the simulated Panda's hand, for end-to-end calibration in simulation.
 
-The plate is a visual-only pybullet body (no mass, no collision) placed at the hand
-link's pose times ``T_link_board`` before every capture (``sync``), so the board's pose in
-the hand frame is exact and known: the truth a solved ``T_gripper_board`` is compared with.
+The plate is a visual-only pybullet body (no mass, no collision) in the simulated rig's
+world, placed at the hand link's pose (``SimWorld.link_pose``) times ``T_link_board`` before
+every capture (``sync``), so the board's pose in the hand frame is exact and known: the truth
+a solved ``T_gripper_board`` is compared with.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 
 from calibration.board import BoardSpec, board_image
 from ogrg_robot.errors import OgrgError
+from ogrg_robot.sim.world import SimWorld
 
 # The simulation's board: 5 x 7 squares of 25 mm, small enough to stay in the default
 # camera's view (36 degree vertical field of view, 0.75 m above the table) when tilted.
@@ -45,7 +47,7 @@ class SimBoard:
 
     def __init__(
         self,
-        world,
+        world: SimWorld,
         board: BoardSpec = SIM_BOARD,
         T_link_board: np.ndarray | None = None,
         link: str = HAND_LINK,
@@ -56,7 +58,7 @@ class SimBoard:
         self.world = world
         self.board = board
         self.link = link
-        self.link_index = world.link_index(link)
+        world.link_index(link)  # refuses a link the robot does not have
         self.T_link_board = np.array(default_mount(board) if T_link_board is None else T_link_board, dtype=float)
         c = world.client
         w, h = board.size
@@ -95,17 +97,8 @@ class SimBoard:
             raise OgrgError("pybullet could not load the calibration board texture")
         return tex
 
-    def T_base_link(self) -> np.ndarray:
-        p = self._p
-        state = p.getLinkState(self.world.robot_id, self.link_index, computeForwardKinematics=1,
-                               physicsClientId=self.world.client)
-        T = np.eye(4)
-        T[:3, :3] = np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
-        T[:3, 3] = state[4]
-        return T
-
     def T_base_board(self) -> np.ndarray:
-        return self.T_base_link() @ self.T_link_board
+        return self.world.link_pose(self.link) @ self.T_link_board
 
     def sync(self) -> None:
         """Put the plate where the link is now (call before each capture)."""

@@ -11,17 +11,23 @@ is driven through an interchangeable backend:
   are configured as hex strings (e.g. an LCUS-1 board: ``A0 01 01 A2`` / ``A0 01 00 A1``).
 
 Rig-file sections (``driver = "dhas-modbus"`` or ``"dhas-serial"``) are documented in
-docs/real-rig.md; the factories ``modbus_gripper`` and ``serial_gripper`` build an
-unconnected gripper from them.
+docs/real-rig.md; their keys are the fields of ``ModbusDhasConfig`` and ``SerialDhasConfig``,
+from which ``ModbusDhasGripper.from_config`` and ``SerialDhasGripper.from_config`` build an
+unconnected gripper.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeVar
 
 from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.hardware import Gripper
+
+if TYPE_CHECKING:
+    from pymodbus.client import ModbusTcpClient
+    from serial import SerialBase
 
 
 class Valve(Protocol):
@@ -84,7 +90,7 @@ class ModbusValve:
         self.off_value = int(off_value)
         self.pressure_switch = None if pressure_switch is None else int(pressure_switch)
         self.timeout_s = float(timeout_s)
-        self._client = None
+        self._client: ModbusTcpClient | None = None
 
     def describe(self) -> str:
         where = f"coil {self.coil}" if self.coil is not None else f"register {self.register}"
@@ -113,7 +119,7 @@ class ModbusValve:
             self._client.close()
             self._client = None
 
-    def _call(self, doing: str, method: str, *args, **kwargs):
+    def _call(self, doing: str, method: str, *args: Any, **kwargs: Any) -> Any:
         if self._client is None:
             raise DriverError(f"the DHAS valve ({self.describe()}) is not connected; call connect() first")
         try:
@@ -180,7 +186,7 @@ class SerialRelayValve:
         self.off_command = parse_hex_bytes(off_command, "off_command")
         self.baudrate = int(baudrate)
         self.timeout_s = float(timeout_s)
-        self._serial = None
+        self._serial: SerialBase | None = None
 
     def describe(self) -> str:
         return f"serial relay {self.port} @ {self.baudrate} baud"
@@ -292,34 +298,78 @@ class DhasGripper(Gripper):
         return f"DHAS soft gripper on {self.valve.describe()}"
 
 
-_GRIPPER_KEYS = {"close_settle_s", "open_settle_s", "close_when_energised", "max_width", "holding_when_switch"}
-_MODBUS_KEYS = {
-    "host", "port", "device_id", "coil", "register", "bit", "on_value", "off_value", "pressure_switch", "timeout_s",
-}
-_SERIAL_KEYS = {"port", "baudrate", "on_command", "off_command", "timeout_s"}
+# ----------------------------------------------------------------------------- drivers
+
+G = TypeVar("G", bound=DhasGripper)
+
+@dataclass(frozen=True, kw_only=True)
+class DhasConfig:
+    """The gripper's keys in ``[gripper]``, whichever valve backend switches it."""
+
+    close_settle_s: float = 0.5  # s the air takes to close the jaws
+    open_settle_s: float = 0.4
+    close_when_energised: bool = True
+    max_width: float = 0.08  # m
+    holding_when_switch: bool = True  # the pressure switch's level that means "an object is held"
 
 
-def _split(section: dict[str, Any], valve_keys: set[str], driver: str, required: tuple[str, ...]) -> tuple[dict, dict]:
-    section = dict(section)
-    unknown = sorted(set(section) - valve_keys - _GRIPPER_KEYS)
-    if unknown:
-        allowed = ", ".join(sorted(valve_keys | _GRIPPER_KEYS))
-        raise OgrgError(f"rig file [gripper] ({driver}): unknown key(s) {', '.join(unknown)}; allowed: {allowed}")
-    missing = [k for k in required if k not in section]
-    if missing:
-        raise OgrgError(f"rig file [gripper] ({driver}): missing {', '.join(missing)}; see docs/real-rig.md")
-    gripper = {k: section.pop(k) for k in list(section) if k in _GRIPPER_KEYS}
-    return gripper, section
+@dataclass(frozen=True, kw_only=True)
+class ModbusDhasConfig(DhasConfig):
+    """``[gripper]`` with ``driver = "dhas-modbus"`` (see ``ModbusValve``)."""
+
+    host: str
+    port: int = 502
+    device_id: int = 1
+    coil: int | None = None
+    register: int | None = None
+    bit: int | None = None
+    on_value: int = 1
+    off_value: int = 0
+    pressure_switch: int | None = None  # discrete input
+    timeout_s: float = 1.0
 
 
-def modbus_gripper(section: dict[str, Any]) -> DhasGripper:
-    """``driver = "dhas-modbus"``: host, port, device_id, coil or register (+ bit / on_value / off_value),
-    optional pressure_switch (discrete input), settle times. Returns an unconnected gripper."""
-    gripper, valve = _split(section, _MODBUS_KEYS, "dhas-modbus", ("host",))
-    return DhasGripper(ModbusValve(**valve), **gripper)
+@dataclass(frozen=True, kw_only=True)
+class SerialDhasConfig(DhasConfig):
+    """``[gripper]`` with ``driver = "dhas-serial"`` (see ``SerialRelayValve``)."""
+
+    port: str
+    on_command: str  # hex bytes, e.g. "A0 01 01 A2"
+    off_command: str
+    baudrate: int = 9600
+    timeout_s: float = 1.0
 
 
-def serial_gripper(section: dict[str, Any]) -> DhasGripper:
-    """``driver = "dhas-serial"``: port, baudrate, on_command, off_command (hex), settle times."""
-    gripper, valve = _split(section, _SERIAL_KEYS, "dhas-serial", ("port", "on_command", "off_command"))
-    return DhasGripper(SerialRelayValve(**valve), **gripper)
+def _gripper(cls: type[G], valve: Valve, config: DhasConfig) -> G:
+    return cls(valve, close_settle_s=config.close_settle_s, open_settle_s=config.open_settle_s,
+               close_when_energised=config.close_when_energised, max_width=config.max_width,
+               holding_when_switch=config.holding_when_switch)
+
+
+class ModbusDhasGripper(DhasGripper):
+    """``driver = "dhas-modbus"``: the DHAS gripper on a valve of a Modbus TCP valve terminal."""
+
+    config_class: ClassVar[type[ModbusDhasConfig]] = ModbusDhasConfig
+
+    @classmethod
+    def from_config(cls, config: ModbusDhasConfig) -> ModbusDhasGripper:
+        """The gripper a rig file's [gripper] describes; not yet connected."""
+        valve = ModbusValve(
+            host=config.host, port=config.port, device_id=config.device_id, coil=config.coil,
+            register=config.register, bit=config.bit, on_value=config.on_value, off_value=config.off_value,
+            pressure_switch=config.pressure_switch, timeout_s=config.timeout_s,
+        )
+        return _gripper(cls, valve, config)
+
+
+class SerialDhasGripper(DhasGripper):
+    """``driver = "dhas-serial"``: the DHAS gripper on a serial relay board."""
+
+    config_class: ClassVar[type[SerialDhasConfig]] = SerialDhasConfig
+
+    @classmethod
+    def from_config(cls, config: SerialDhasConfig) -> SerialDhasGripper:
+        """The gripper a rig file's [gripper] describes; not yet connected."""
+        valve = SerialRelayValve(port=config.port, on_command=config.on_command, off_command=config.off_command,
+                                 baudrate=config.baudrate, timeout_s=config.timeout_s)
+        return _gripper(cls, valve, config)

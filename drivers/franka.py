@@ -16,17 +16,22 @@ synchronisation) and refuses a move that would leave the planned path by more th
 from __future__ import annotations
 
 import time
-from typing import Any, NamedTuple
+from dataclasses import dataclass
+from types import ModuleType
+from typing import TYPE_CHECKING, ClassVar, Literal, NamedTuple
 
 import numpy as np
 
 from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.hardware import Arm, FollowResult, Gripper, JointState, JointTrajectory
 
+if TYPE_CHECKING:
+    import franky
+
 REST_SPEED = 1e-6  # rad/s: a trajectory sample slower than this on every joint is at rest
 
 
-def _import_franky():
+def _import_franky() -> ModuleType:
     try:
         import franky
     except ImportError:
@@ -46,12 +51,6 @@ class PoseSample(NamedTuple):
     q_d: np.ndarray
     O_T_EE_d: np.ndarray
     F_T_EE: np.ndarray
-
-
-def _check_keys(section: dict, allowed: set[str], where: str) -> None:
-    unknown = sorted(set(section) - allowed)
-    if unknown:
-        raise OgrgError(f"rig file [{where}]: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}")
 
 
 def _one_line(exc: BaseException) -> str:
@@ -77,6 +76,21 @@ def _connect_error(exc: BaseException, host: str, model: str) -> DriverError:
     )
 
 
+@dataclass(frozen=True)
+class FrankyArmConfig:
+    """``[arm]`` with ``driver = "franky"``."""
+
+    host: str  # the robot's FCI address
+    model: str = "panda"  # panda or fr3: selects the joint limits
+    speed_scale: float = 0.1  # the robot's relative dynamics factor (a rig file's default: its [safety] speed_scale)
+    realtime: Literal["enforce", "ignore"] = "enforce"  # "ignore" only for a simulator: franky then runs without RT
+    goal_tolerance: float = 0.005  # rad
+    start_tolerance: float = 0.02  # rad
+    settle_timeout_s: float = 2.0
+    max_path_deviation: float = 0.02  # rad between the planned path and franky's
+    poll_period_s: float = 0.01
+
+
 class FrankyArm(Arm):
     """A Franka Panda or FR3 driven through franky.
 
@@ -84,10 +98,7 @@ class FrankyArm(Arm):
     of the arm's velocity, acceleration and jerk limits, whatever the trajectory asks for.
     """
 
-    CONFIG_KEYS = {
-        "host", "model", "speed_scale", "realtime", "goal_tolerance", "start_tolerance", "settle_timeout_s",
-        "max_path_deviation", "poll_period_s",
-    }
+    config_class: ClassVar[type[FrankyArmConfig]] = FrankyArmConfig
 
     def __init__(
         self,
@@ -115,21 +126,18 @@ class FrankyArm(Arm):
         self.settle_timeout_s = float(settle_timeout_s)
         self.max_path_deviation = float(max_path_deviation)
         self.poll_period_s = float(poll_period_s)
-        self._robot = None
-        self._franky = None
+        self._robot: franky.Robot | None = None
         self._lost = False  # the connection dropped: the robot stopped itself, nothing to send
 
     @classmethod
-    def from_config(cls, section: dict[str, Any]) -> "FrankyArm":
-        """Build from the rig file's [arm] section (without ``driver``); not yet connected."""
-        section = dict(section)
-        _check_keys(section, cls.CONFIG_KEYS, "arm")
-        if "host" not in section:
-            raise OgrgError("rig file [arm]: the franky driver needs host = \"<the robot's FCI IP address>\"")
-        realtime = str(section.pop("realtime", "enforce")).lower()
-        if realtime not in ("enforce", "ignore"):
-            raise OgrgError(f"rig file [arm]: realtime must be \"enforce\" or \"ignore\", got \"{realtime}\"")
-        return cls(realtime=(realtime == "enforce"), **section)
+    def from_config(cls, config: FrankyArmConfig) -> FrankyArm:
+        """The arm a rig file's [arm] describes; not yet connected."""
+        return cls(
+            host=config.host, model=config.model, speed_scale=config.speed_scale, realtime=config.realtime == "enforce",
+            goal_tolerance=config.goal_tolerance, start_tolerance=config.start_tolerance,
+            settle_timeout_s=config.settle_timeout_s, max_path_deviation=config.max_path_deviation,
+            poll_period_s=config.poll_period_s,
+        )
 
     # ---- session ------------------------------------------------------------------------
     def connect(self) -> None:
@@ -144,9 +152,9 @@ class FrankyArm(Arm):
             raise
         except Exception as exc:  # noqa: BLE001 - franky raises several unrelated types
             raise _connect_error(exc, self.host, self.model) from None
-        self._franky, self._robot, self._lost = franky, robot, False
+        self._robot, self._lost = robot, False
 
-    def _set_joint_limits(self, robot) -> None:
+    def _set_joint_limits(self, robot: franky.Robot) -> None:
         """Plan and execute with the same limits: the model's, where franky allows them."""
         for limit, ours in (
             (robot.joint_velocity_limit, self.limits.dq_max),
@@ -159,7 +167,7 @@ class FrankyArm(Arm):
         # franky closes the connection when the Robot object goes away.
         self._robot = None
 
-    def _require(self):
+    def _require(self) -> franky.Robot:
         if self._robot is None:
             raise DriverError(f"the arm at {self.host} is not connected; call connect() first (the rig does this)")
         if self._lost:
@@ -196,7 +204,7 @@ class FrankyArm(Arm):
     # ---- motion -------------------------------------------------------------------------
     def follow(self, trajectory: JointTrajectory) -> FollowResult:
         robot = self._require()
-        franky = self._franky
+        franky = _import_franky()
         label = trajectory.label or "trajectory"
         times, q_path = self._validated(trajectory)
         ends = _rest_indices(trajectory)
@@ -252,7 +260,7 @@ class FrankyArm(Arm):
         return times, q_path
 
     def _executed_limits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        robot = self._robot
+        robot = self._require()
         return (np.asarray(robot.joint_velocity_limit.get(), dtype=float),
                 np.asarray(robot.joint_acceleration_limit.get(), dtype=float),
                 np.asarray(robot.joint_jerk_limit.get(), dtype=float))
@@ -314,7 +322,7 @@ class FrankyArm(Arm):
         """Brake to rest within the arm's limits (a joint stop motion), or stop hard if that fails."""
         if self._robot is None or self._lost:
             return  # no session, or the robot already stopped itself when the connection dropped
-        franky = self._franky
+        franky = _import_franky()
         try:
             self._robot.move(franky.JointStopMotion(), asynchronous=False)
             return
@@ -398,6 +406,16 @@ def _path_deviation(seg_t: np.ndarray, seg_q: np.ndarray, predicted) -> float:
     return worst
 
 
+@dataclass(frozen=True)
+class FrankaHandConfig:
+    """``[gripper]`` with ``driver = "franka-hand"``."""
+
+    host: str  # the robot's FCI address
+    speed: float = 0.05  # m/s
+    force: float = 20.0  # N
+    empty_width: float = 0.003  # m: a closed hand wider than this holds something
+
+
 class FrankaHand(Gripper):
     """Franka's own parallel gripper through franky: open moves to full width, close grasps with a force.
 
@@ -406,7 +424,7 @@ class FrankaHand(Gripper):
     """
 
     kind = "parallel"
-    CONFIG_KEYS = {"host", "speed", "force", "empty_width"}
+    config_class: ClassVar[type[FrankaHandConfig]] = FrankaHandConfig
 
     def __init__(self, host: str, speed: float = 0.05, force: float = 20.0, empty_width: float = 0.003) -> None:
         self.host = str(host)
@@ -414,16 +432,13 @@ class FrankaHand(Gripper):
         self.force = float(force)
         self.empty_width = float(empty_width)
         self.max_width = 0.08
-        self._gripper = None
+        self._gripper: franky.Gripper | None = None
         self._closed = False
 
     @classmethod
-    def from_config(cls, section: dict[str, Any]) -> "FrankaHand":
-        section = dict(section)
-        _check_keys(section, cls.CONFIG_KEYS, "gripper")
-        if "host" not in section:
-            raise OgrgError("rig file [gripper]: the franka-hand driver needs host = \"<the robot's FCI IP address>\"")
-        return cls(**section)
+    def from_config(cls, config: FrankaHandConfig) -> FrankaHand:
+        """The hand a rig file's [gripper] describes; not yet connected."""
+        return cls(host=config.host, speed=config.speed, force=config.force, empty_width=config.empty_width)
 
     def connect(self) -> None:
         if self._gripper is not None:
@@ -440,7 +455,7 @@ class FrankaHand(Gripper):
     def disconnect(self) -> None:
         self._gripper = None
 
-    def _require(self):
+    def _require(self) -> franky.Gripper:
         if self._gripper is None:
             raise DriverError(f"the Franka Hand at {self.host} is not connected; call connect() first")
         return self._gripper
@@ -468,7 +483,7 @@ class FrankaHand(Gripper):
     def is_closed(self) -> bool:
         return self._closed
 
-    def width(self) -> float | None:
+    def width(self) -> float:
         gripper = self._require()
         try:
             return float(gripper.width)

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -47,6 +48,23 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+@dataclass(frozen=True)
+class RealSenseConfig:
+    """``[camera]`` with ``driver = "realsense"``. ``software = "frame.npz"`` replays a recorded
+    frame (``save_frame_npz``) through a software device instead of opening a camera; the size
+    then defaults to the frame's and no warm-up frames are dropped."""
+
+    serial: str | None = None  # rs-enumerate-devices lists it; None: the only camera plugged in
+    width: int | None = None  # colour stream, default 640 x 480
+    height: int | None = None
+    fps: int = 30
+    depth_width: int | None = None  # default: the colour stream's size
+    depth_height: int | None = None
+    timeout_s: float = 2.0
+    warmup_frames: int | None = None  # default 10
+    software: str | None = None
+
+
 class RealSenseCamera(Camera):
     """A RealSense camera (found by ``serial``) or a given pyrealsense2 device.
 
@@ -55,8 +73,7 @@ class RealSenseCamera(Camera):
     to colour. ``warmup_frames`` are dropped after connecting, while auto-exposure settles.
     """
 
-    CONFIG_KEYS = {"serial", "width", "height", "fps", "depth_width", "depth_height", "timeout_s", "warmup_frames",
-                   "software"}
+    config_class: ClassVar[type[RealSenseConfig]] = RealSenseConfig
 
     def __init__(
         self,
@@ -88,24 +105,21 @@ class RealSenseCamera(Camera):
         self.distortion: list[float] = []
 
     @classmethod
-    def from_config(cls, section: dict[str, Any]) -> "RealSenseCamera":
-        """Build from the rig file's [camera] section (without ``driver``); not yet connected.
-
-        ``software = "frame.npz"`` replays a recorded frame through a software device
-        instead of opening a camera (see ``save_frame_npz``).
-        """
-        section = dict(section)
-        unknown = sorted(set(section) - cls.CONFIG_KEYS)
-        if unknown:
-            raise OgrgError(f"rig file [camera]: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(cls.CONFIG_KEYS))}")
-        software = section.pop("software", None)
-        if software is not None:
-            replay = SoftwareRealSense.from_npz(software, fps=int(section.get("fps", 30)))
-            section.setdefault("width", replay.width)
-            section.setdefault("height", replay.height)
-            section.setdefault("warmup_frames", 0)
-            return cls(software=replay, **section)
-        return cls(**section)
+    def from_config(cls, config: RealSenseConfig) -> RealSenseCamera:
+        """The camera a rig file's [camera] describes; not yet connected."""
+        replay = None if config.software is None else SoftwareRealSense.from_npz(config.software, fps=config.fps)
+        width, height, warmup = (640, 480, 10) if replay is None else (replay.width, replay.height, 0)
+        return cls(
+            serial=config.serial,
+            width=width if config.width is None else config.width,
+            height=height if config.height is None else config.height,
+            fps=config.fps,
+            depth_width=config.depth_width,
+            depth_height=config.depth_height,
+            timeout_s=config.timeout_s,
+            warmup_frames=warmup if config.warmup_frames is None else config.warmup_frames,
+            software=replay,
+        )
 
     @property
     def name(self) -> str:

@@ -13,12 +13,25 @@ A grasp counts only when the named instance is lifted.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ogrg_robot.errors import DriverError, OgrgError
+from ogrg_robot.errors import OgrgError
+
+if TYPE_CHECKING:
+    from ogrg_robot.hardware import RGBDFrame
+    from ogrg_robot.language import Instruction
+    from ogrg_robot.loop import Services
+    from ogrg_robot.perception import Grounder, SceneObject
+    from ogrg_robot.rig import Rig
+    from ogrg_robot.sim.rig import SimRig
+    from ogrg_robot.sim.spec import SceneSpec
+
+    MakeServices = Callable[[Rig], Services]
 
 PAPER_SETTINGS = (  # (background set, number of objects, instruction kind)
     ("seen", 4, "abs"), ("seen", 7, "abs"), ("seen", 7, "rel"),
@@ -30,7 +43,7 @@ PAPER_SETTINGS = (  # (background set, number of objects, instruction kind)
 class Case:
     index: int
     setting: str  # e.g. "seen/4-obj/abs"
-    spec: object  # SceneSpec
+    spec: SceneSpec
     kind: str
 
 
@@ -53,8 +66,9 @@ class GraspReport:
         table: dict[str, dict[str, float]] = {}
         for setting in dict.fromkeys(r.setting for r in self.results):
             rows = [r for r in self.results if r.setting == setting]
-            table[setting] = {"n": len(rows), "grasp_success": 100.0 * np.mean([r.grasp_success for r in rows]),
-                              "grounding": 100.0 * np.mean([bool(r.grounding_correct) for r in rows])}
+            table[setting] = {"n": len(rows),
+                              "grasp_success": 100.0 * float(np.mean([r.grasp_success for r in rows])),
+                              "grounding": 100.0 * float(np.mean([bool(r.grounding_correct) for r in rows]))}
         return table
 
     def to_json(self) -> str:
@@ -107,7 +121,7 @@ def mixed_cases(cases: int, seed: int) -> list[Case]:
     return out
 
 
-def eval_grasp(make_services, protocol: str = "paper", cases: int = 1600, seed: int = 0,
+def eval_grasp(make_services: MakeServices, protocol: str = "paper", cases: int = 1600, seed: int = 0,
                progress: bool = True, workers: int = 1) -> GraspReport:
     """Run every case once on a simulated rig; ``make_services(rig)`` builds the loop's services.
 
@@ -123,13 +137,17 @@ def eval_grasp(make_services, protocol: str = "paper", cases: int = 1600, seed: 
         raise OgrgError(f"--workers {workers}: give 1 or more worker processes")
     all_cases = paper_cases(cases, seed) if protocol == "paper" else mixed_cases(cases, seed)
     bar = tqdm(total=len(all_cases), desc=f"eval {protocol}", unit="case", disable=not progress)
+    by_index: dict[int, CaseResult] = {}
     if workers == 1 or len(all_cases) <= 10:
-        method, by_index = _run_cases(make_services, seed, all_cases, on_case=lambda: bar.update(1))
+        rig = open_eval_rig()
+        try:
+            method, by_index = _run_cases(seed, all_cases, rig, make_services(rig), on_case=lambda: bar.update(1))
+        finally:
+            rig.close()
     else:
         import multiprocessing
 
         chunks = [all_cases[i : i + 10] for i in range(0, len(all_cases), 10)]
-        by_index: dict[int, CaseResult] = {}
         with multiprocessing.get_context("spawn").Pool(workers, _init_case_worker,
                                                        (make_services, seed, workers)) as pool:
             for chunk, (method, done) in zip(chunks, pool.imap(_run_chunk_in_worker, chunks)):
@@ -141,62 +159,71 @@ def eval_grasp(make_services, protocol: str = "paper", cases: int = 1600, seed: 
     return report
 
 
-def _run_cases(make_services, seed: int, cases: list[Case], on_case=lambda: None, rig=None,
-               services=None) -> tuple[str, dict[int, CaseResult]]:
-    """(method name, {case index: result}) for ``cases`` (skipped ones are left out), on ``rig`` or a new one."""
-    from ogrg_robot.loop import method_name, run_trial
-    from ogrg_robot.rig import PANDA_HOME_Q, open_rig, sim_config
+def open_eval_rig() -> SimRig:
+    """The simulated rig the grasp protocols run on."""
+    from ogrg_robot.rig import open_rig, sim_config
+    from ogrg_robot.sim.rig import SimRig
 
-    own_rig = rig is None
-    rig = rig or open_rig(sim_config())
+    rig = open_rig(sim_config())
+    assert isinstance(rig, SimRig)  # sim_config() names the simulated rig's driver
+    return rig
+
+
+def _run_cases(seed: int, cases: list[Case], rig: SimRig, services: Services,
+               on_case: Callable[[], object] = lambda: None) -> tuple[str, dict[int, CaseResult]]:
+    """(method name, {case index: result}) for ``cases`` on ``rig`` (skipped ones are left out)."""
+    from ogrg_robot.loop import TrialAborted, method_name, run_trial
+    from ogrg_robot.rig import PANDA_HOME_Q
+
     world = rig.world
-    services = services or make_services(rig)
     results: dict[int, CaseResult] = {}
-    try:
-        for case in cases:
-            on_case()
-            rig.gripper.open()
-            world.start_case(case.spec, np.asarray(PANDA_HOME_Q))  # the same scene, whatever the last case left
-            rng = np.random.default_rng([seed, case.index, 1])
-            instruction = _instruction_for(case, rig.truth.objects(), rng)
-            if instruction is None:
-                continue  # no unique description of this kind exists after the drop: not a valid case
-            try:
-                outcome = run_trial(rig, services, instruction.text, until_verify=True)
-            except DriverError as exc:  # the simulated arm was blocked: a failed attempt, not a crash
-                known = getattr(exc, "outcome", None)
-                results[case.index] = CaseResult(case.setting, instruction.text,
-                                                 known.grounding_correct if known else None, False, str(exc))
-                continue
-            results[case.index] = CaseResult(case.setting, instruction.text, outcome.grounding_correct,
-                                             bool(outcome.grasp_success), outcome.failure_reason)
-    finally:
-        if own_rig:
-            rig.close()
+    for case in cases:
+        on_case()
+        rig.gripper.open()
+        world.start_case(case.spec, np.asarray(PANDA_HOME_Q))  # the same scene, whatever the last case left
+        rng = np.random.default_rng([seed, case.index, 1])
+        instruction = _instruction_for(case, rig.truth.objects(), rng)
+        if instruction is None:
+            continue  # no unique description of this kind exists after the drop: not a valid case
+        try:
+            outcome = run_trial(rig, services, instruction.text, until_verify=True)
+        except TrialAborted as exc:  # the simulated arm was blocked: a failed attempt, not a crash
+            results[case.index] = CaseResult(case.setting, instruction.text, exc.outcome.grounding_correct,
+                                             False, str(exc))
+            continue
+        results[case.index] = CaseResult(case.setting, instruction.text, outcome.grounding_correct,
+                                         bool(outcome.grasp_success), outcome.failure_reason)
     return method_name(services), results
 
 
-_worker: dict = {}  # per worker process: the seed, its rig and its services, built once
+@dataclass
+class _CaseWorker:
+    """A worker process's seed, rig and services, built once."""
+
+    seed: int
+    rig: SimRig
+    services: Services
 
 
-def _init_case_worker(make_services, seed: int, workers: int) -> None:
+_worker: list[_CaseWorker] = []  # this process's, when it is a worker
+
+
+def _init_case_worker(make_services: MakeServices, seed: int, workers: int) -> None:
     import os
 
     import torch
 
-    from ogrg_robot.rig import open_rig, sim_config
-
     torch.set_num_threads(max(1, (os.cpu_count() or 1) // workers))  # the workers share the cores
-    rig = open_rig(sim_config())
-    _worker.update(seed=seed, rig=rig, services=make_services(rig))
+    rig = open_eval_rig()
+    _worker.append(_CaseWorker(seed, rig, make_services(rig)))
 
 
 def _run_chunk_in_worker(cases: list[Case]) -> tuple[str, dict[int, CaseResult]]:
-    w = _worker
-    return _run_cases(None, w["seed"], cases, rig=w["rig"], services=w["services"])
+    w = _worker[0]
+    return _run_cases(w.seed, cases, w.rig, w.services)
 
 
-def _instruction_for(case: Case, objects, rng):
+def _instruction_for(case: Case, objects: list[SceneObject], rng: np.random.Generator) -> Instruction | None:
     from ogrg_robot import language
 
     if case.setting.startswith("mixed"):
@@ -216,7 +243,7 @@ def _instruction_for(case: Case, objects, rng):
 KIND_COLUMNS = (("abs", "Abs"), ("rel", "Rel"), ("attr_cls", "Attr-cls"), ("attr_base", "Attr-base"))
 
 
-def load_scene_frame(path: Path):
+def load_scene_frame(path: Path) -> tuple[RGBDFrame, Any]:
     """The RGB-D frame of a collected scene (no segmentation: a model must not see it) and its data."""
     from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
 
@@ -238,7 +265,7 @@ class GroundingScores:
         return json.dumps({"oIoU": self.oiou, "named": self.named}, indent=2)
 
 
-def eval_grounding(grounder, scene_dir: Path, progress: bool = True) -> GroundingScores:
+def eval_grounding(grounder: Grounder, scene_dir: Path, progress: bool = True) -> GroundingScores:
     """oIoU per instruction kind and their average (the paper's metric), and how often the named object is picked.
 
     oIoU counts a wrong pick twice (its pixels join the union and the target's are missed), so

@@ -163,6 +163,10 @@ class Gripper(abc.ABC):
         """Whether an object is held, where a sensor can tell; None when it cannot."""
         return None
 
+    def describe(self) -> str:
+        """What the gripper is, for reports (e.g. the bus its valve is on)."""
+        return type(self).__name__
+
     def __enter__(self) -> "Gripper":
         self.connect()
         return self

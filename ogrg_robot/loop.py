@@ -7,22 +7,31 @@ motion and is completed (or marked aborted) whatever happens.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Callable, Iterator
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.grasp.pose import grasp_pose_in_base
-from ogrg_robot.perception import GraspPredictor, Grounder, Grounding
+from ogrg_robot.hardware import RGBDFrame
+from ogrg_robot.motion.execute import execute_plan
+from ogrg_robot.motion.limits import limits_for
+from ogrg_robot.motion.pick import PlanFailure, plan_pick
+from ogrg_robot.perception import GraspPredictor, Grounder, Grounding, PixelGrasp
 from ogrg_robot.rig import Rig
+
+if TYPE_CHECKING:
+    from ogrg_robot.motion.kinematics import ArmKinematics
+    from ogrg_robot.record import TrialRecorder
 
 
 @dataclass
 class TrialOutcome:
     trial_id: str
-    status: str  # "done" | "aborted" | "failed" (no motion possible: e.g. unreachable grasp)
+    status: str  # "running", then "done" | "failed" (no motion possible: e.g. unreachable grasp) | "aborted"
     target: int | None = None  # instance id the grounder picked (simulated rigs)
     grounding_correct: bool | None = None
     grasp_success: bool | None = None
@@ -42,22 +51,53 @@ class TrialOutcome:
         return "; ".join(parts)
 
 
+class TrialAborted(DriverError):
+    """A driver fault stopped a trial (the arm was stopped, the row marked aborted).
+
+    ``outcome`` is what was known by then, e.g. whether the grounding was right.
+    """
+
+    outcome: TrialOutcome
+
+    def __init__(self, message: str, outcome: TrialOutcome) -> None:
+        super().__init__(message)
+        self.outcome = outcome
+
+
+class TrialLedger(Protocol):
+    """Where the loop books its trials: one row per trial (``trials.ledger.Ledger`` is one)."""
+
+    def start(self, trial_id: str | None = None, **fields: Any) -> str:
+        """Insert a running row; returns the trial id."""
+        ...
+
+    def update(self, trial_id: str, **fields: Any) -> None: ...
+
+    def finish(self, trial_id: str, **fields: Any) -> None:
+        """Complete the row: ``status`` (done or failed), the outcome fields, finished now."""
+        ...
+
+    def abort(self, trial_id: str, reason: str) -> bool:
+        """Mark a running row aborted with its reason; False if it had already ended."""
+        ...
+
+
 @dataclass
 class Services:
     """What the loop needs besides the rig: perception, motion and bookkeeping."""
 
     grounder: Grounder
     predictor: GraspPredictor | None  # None: the grounder's RGS maps give the grasp
-    kinematics: object  # ogrg_robot.motion.kinematics.ArmKinematics
-    ledger: object | None = None  # trials.ledger.Ledger
-    recorder_factory: Callable[[str, dict], object] | None = None  # (trial_id, metadata) -> TrialRecorder
+    kinematics: ArmKinematics
+    ledger: TrialLedger | None = None
+    recorder_factory: Callable[[str, dict], TrialRecorder] | None = None  # (trial_id, metadata) -> recorder
     confirm: Callable[[str], bool] | None = None  # asked once before the first motion of a real trial
     operator: str = ""
     checkpoint_hash: str = ""
 
 
 class _Phases:
-    def __init__(self, recorder) -> None:
+    def __init__(self, recorder: TrialRecorder | None) -> None:
         self.durations: dict[str, float] = {}
         self._recorder = recorder
 
@@ -110,10 +150,7 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
     """
     if not instruction.strip():
         raise OgrgError('the instruction is empty: say which object to pick, e.g. --instruction "pass the red cup"')
-    from ogrg_robot.motion.limits import limits_for
-    from ogrg_robot.motion.pick import PlanFailure, plan_pick
-
-    metadata = {
+    metadata: dict[str, Any] = {
         "instruction": instruction,
         "rig": rig.name,
         "method": method_name(services),
@@ -125,7 +162,7 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
     recorder = services.recorder_factory(trial_id, metadata) if services.recorder_factory else None
     phases = _Phases(recorder)
     outcome = TrialOutcome(trial_id=trial_id, status="running",
-                           recording_path=str(getattr(recorder, "path", "")) or None)
+                           recording_path=str(recorder.path) if recorder is not None else None)
     if services.ledger is not None and outcome.recording_path:
         services.ledger.update(trial_id, recording_path=outcome.recording_path)
     try:
@@ -164,11 +201,13 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
             recorder.log_plan(plan.trajectories())
         if dry_run:
             return _finish(services, outcome, phases, "done", "dry run: planned, not executed")
-        if rig.is_real and services.confirm is not None:
-            if not services.confirm(f"Move the robot to grasp at {np.round(T_base_tool[:3, 3], 3).tolist()} m?"):
-                return _finish(services, outcome, phases, "aborted", "operator declined the first motion")
+        question = f"Move the robot to grasp at {np.round(T_base_tool[:3, 3], 3).tolist()} m?"
+        if rig.is_real and services.confirm is not None and not services.confirm(question):
+            return _finish(services, outcome, phases, "aborted", "operator declined the first motion")
         with phases("execute"):
-            lifted = _execute(rig, plan, recorder, until_verify)
+            truth = rig.truth
+            lifted = execute_plan(plan, rig.arm, rig.gripper, lifted=truth.lifted if truth is not None else None,
+                                  stop_at_verify=until_verify, recorder=recorder)
         if rig.truth is not None and expected is not None:
             outcome.grasp_success = expected in lifted
         return _finish(services, outcome, phases, "done", None)
@@ -177,8 +216,7 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
         raise
     except DriverError as exc:
         _abort(rig, services, outcome, phases, f"driver error: {exc}", recorder)
-        exc.outcome = outcome  # what was known before the fault (e.g. whether the grounding was right)
-        raise
+        raise TrialAborted(str(exc), outcome) from exc
     except OgrgError as exc:  # bad input found before any motion: the row says why
         _finish(services, outcome, phases, "failed", str(exc))
         raise
@@ -192,7 +230,7 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
             recorder.close()
 
 
-def _predict_grasp(services: Services, frame, grounding):
+def _predict_grasp(services: Services, frame: RGBDFrame, grounding: Grounding) -> PixelGrasp | None:
     if services.predictor is not None:
         return services.predictor.predict(frame, grounding)
     from ogrg_robot.grasp.codec import pixel_grasp_from_maps
@@ -200,32 +238,7 @@ def _predict_grasp(services: Services, frame, grounding):
     return pixel_grasp_from_maps(grounding, frame)
 
 
-def _execute(rig: Rig, plan, recorder, until_verify: bool) -> list[int]:
-    """Follow the plan's steps; returns the lifted instance ids seen at the Verify step."""
-    from ogrg_robot.motion.pick import GripperCommand, Move, Verify
-
-    lifted: list[int] = []
-    for step in plan.steps:
-        if isinstance(step, Move):
-            result = rig.arm.follow(step.trajectory)
-            if recorder is not None:
-                recorder.log_joint_states(result.states, step.label)
-        elif isinstance(step, GripperCommand):
-            if step.action == "close":
-                rig.gripper.close()
-            else:
-                rig.gripper.open()
-            if recorder is not None:
-                recorder.log_gripper(step.action, time.perf_counter())
-        elif isinstance(step, Verify):
-            if rig.truth is not None:
-                lifted = rig.truth.lifted()
-            if until_verify:
-                break
-    return lifted
-
-
-def _start_row(services: Services, rig: Rig, metadata: dict, scene_id: str, kind: str) -> str:
+def _start_row(services: Services, rig: Rig, metadata: dict[str, Any], scene_id: str, kind: str) -> str:
     if services.ledger is None:
         return f"t{time.strftime('%Y%m%d-%H%M%S')}-{np.random.randint(1 << 16):04x}"
     return services.ledger.start(rig=rig.name, operator=services.operator, method=metadata["method"],
@@ -239,8 +252,7 @@ def _finish(services: Services, outcome: TrialOutcome, phases: _Phases, status: 
     outcome.phases = dict(phases.durations)
     if services.ledger is not None:
         labelled = outcome.grounding_correct is not None or outcome.grasp_success is not None
-        # The ledger knows running/done/aborted: a trial that could not move is done, with its reason.
-        services.ledger.finish(outcome.trial_id, status="done" if status == "failed" else status,
+        services.ledger.finish(outcome.trial_id, status=status,
                                predicted_target=outcome.target,
                                grounding_correct=outcome.grounding_correct, grasp_success=outcome.grasp_success,
                                failure_reason=reason, phase_durations=outcome.phases,
@@ -248,10 +260,11 @@ def _finish(services: Services, outcome: TrialOutcome, phases: _Phases, status: 
     return outcome
 
 
-def _abort(rig: Rig, services: Services, outcome: TrialOutcome, phases: _Phases, reason: str, recorder=None) -> None:
+def _abort(rig: Rig, services: Services, outcome: TrialOutcome, phases: _Phases, reason: str,
+           recorder: TrialRecorder | None) -> None:
     try:
         rig.arm.stop()  # the gripper stays as it is: opening could drop what it holds
-    except Exception:  # noqa: BLE001 - the row must be written even if the arm is gone
+    except Exception:  # noqa: BLE001, S110 - the row must be written even if the arm is gone
         pass
     outcome.status = "aborted"
     outcome.failure_reason = reason

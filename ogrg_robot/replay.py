@@ -11,10 +11,10 @@ import shutil
 import subprocess
 import sys
 import warnings
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -125,13 +125,13 @@ def _abs(entity: str) -> str:
 
 
 def _decode_image(buffer_value, fmt: dict) -> np.ndarray:
-    dtype = _DTYPES.get(fmt.get("channel_datatype"))
+    dtype = _DTYPES.get(fmt.get("channel_datatype", -1))
     if dtype is None:
         raise OgrgError(f"image format {fmt} is not one replay can decode (raw pixel images only)")
     raw = buffer_value.values.flatten().to_numpy(zero_copy_only=False).tobytes()
     pixels = np.frombuffer(raw, dtype=dtype)
     h, w = int(fmt["height"]), int(fmt["width"])
-    channels = _CHANNELS.get(fmt.get("color_model"), 1)
+    channels = _CHANNELS.get(fmt.get("color_model", 0), 1)
     return pixels.reshape((h, w, channels) if channels > 1 else (h, w)).copy()
 
 
@@ -250,24 +250,15 @@ def open_viewer(path: str | Path) -> subprocess.Popen:
     return subprocess.Popen([rerun_executable(), str(path)], start_new_session=True)
 
 
-def resolve_recording(ref: str | Path, data_dir: str | Path | None = None) -> Path:
-    """A .rrd path as given, or the recording of the trial with this id in the ledger."""
+def recording_file(ref: str | Path) -> Path | None:
+    """``ref`` as a recording file when it names one (a .rrd or an existing path), else None (a trial id, which
+    the command looks up in its ledger)."""
     candidate = Path(ref)
     if candidate.suffix == ".rrd" or candidate.exists():
         if not candidate.is_file():
             raise OgrgError(f"recording {candidate} does not exist")
         return candidate
-    from ogrg_robot import paths
-    from trials.ledger import Ledger
-
-    root = paths.data_dir(data_dir)
-    row = Ledger(paths.ledger_path(root)).get(str(ref))
-    if not row.get("recording_path"):
-        raise OgrgError(f"trial {row['id']} has no recording (recording was off or it aborted before perception)")
-    recording = Path(row["recording_path"])
-    if not recording.is_file():
-        raise OgrgError(f"trial {row['id']}'s recording {recording} is missing: was the data directory moved?")
-    return recording
+    return None
 
 
 # -- re-running a model on recorded inputs ------------------------------------------------
@@ -328,17 +319,28 @@ def grasp_angle_change_deg(a: float, b: float) -> float:
     return float(abs(np.degrees(d)))
 
 
-def compare_with(paths: Iterable[str | Path], grounder: Grounder, predictor: GraspPredictor) -> list[dict]:
+@runtime_checkable
+class _TableAware(Protocol):
+    """A grasp predictor whose hand-collision check ignores a table at ``table_z`` (the MGN, the geometric one)."""
+
+    table_z: float
+
+
+def compare_with(paths: Iterable[str | Path], grounder: Grounder, predictor: GraspPredictor | None) -> list[dict]:
     """Ground and predict again on each recording's frame; report whether target and grasp change.
 
     Per trial: ``mask_iou`` with the recorded mask, ``target_changed`` (IoU < 0.5),
     ``grasp_distance_px`` and ``grasp_angle_change_deg`` against the recorded grasp, and
     ``grasp_changed`` (> 10 px or > 15 deg; also when only one of the two has a grasp).
-    A recording that cannot be replayed gets an ``error`` entry instead. A predictor with a
-    ``table_z`` (the MGN's collision check ignores the table) gets the recorded rig's, as in the trial.
+    A recording that cannot be replayed gets an ``error`` entry instead. ``predictor`` None: the grasp
+    comes from the grounder's RGS maps, as in the loop. A predictor with a ``table_z`` (its collision
+    check ignores the table) gets the recorded rig's, as in the trial.
     """
+    from ogrg_robot.grasp.codec import pixel_grasp_from_maps
+
     results = []
-    default_table_z = getattr(predictor, "table_z", None)
+    table_aware = predictor if isinstance(predictor, _TableAware) else None
+    default_table_z = table_aware.table_z if table_aware is not None else 0.0
     for path in paths:
         row: dict[str, Any] = {"path": str(path)}
         try:
@@ -349,17 +351,20 @@ def compare_with(paths: Iterable[str | Path], grounder: Grounder, predictor: Gra
             row.update(trial_id=Path(path).stem, error=str(exc))
             results.append(row)
             continue
-        if default_table_z is not None:
+        if table_aware is not None:
             table_z = (_json(recording.text(R.METADATA)) or {}).get("table_z")
-            predictor.table_z = default_table_z if table_z is None else float(table_z)
+            table_aware.table_z = default_table_z if table_z is None else float(table_z)
         grounding = grounder.ground(frame, instruction)
-        new_grasp = None if grounding.empty else predictor.predict(frame, grounding)
+        new_grasp = None
+        if not grounding.empty:
+            new_grasp = (predictor.predict(frame, grounding) if predictor is not None
+                         else pixel_grasp_from_maps(grounding, frame))
         iou = mask_iou(old_mask, grounding.mask)
         row.update(
             trial_id=recording_id,
             instruction=instruction,
-            grounder=getattr(grounder, "name", type(grounder).__name__),
-            predictor=getattr(predictor, "name", type(predictor).__name__),
+            grounder=grounder.name,
+            predictor=predictor.name if predictor is not None else "rgs-maps",
             mask_iou=iou,
             target_changed=bool(iou < TARGET_IOU_THRESHOLD),
             had_recorded_mask=old_mask is not None,
@@ -375,8 +380,8 @@ def compare_with(paths: Iterable[str | Path], grounder: Grounder, predictor: Gra
         if new_grasp is not None:
             row["new_grasp"] = {"u": new_grasp.u, "v": new_grasp.v, "angle": new_grasp.angle, "width": new_grasp.width}
         results.append(row)
-    if default_table_z is not None:
-        predictor.table_z = default_table_z
+    if table_aware is not None:
+        table_aware.table_z = default_table_z
     return results
 
 
@@ -402,40 +407,38 @@ def format_comparison(rows: list[dict]) -> str:
 
 
 def run_replay_command(
-    refs: list[str],
+    paths: list[Path],
+    *,
     headless: bool = False,
-    data_dir: str | Path | None = None,
     grounder: Grounder | None = None,
     predictor: GraspPredictor | None = None,
     repair: bool = False,
     as_json: bool = False,
-    echo=print,
+    echo: Callable[[str], Any] = print,
 ) -> int:
-    """What `ogrg replay TRIAL_ID|FILE.rrd ...` does; returns the exit code.
+    """What `ogrg replay` does with the recordings at ``paths``; returns the exit code.
 
-    With a grounder and predictor (built from ``--checkpoint``) the model runs again on each
-    recording and the changes are reported; with ``headless`` a summary is printed; otherwise
-    the viewer opens. ``repair`` first completes recordings whose writer died.
+    With a grounder (built from ``--checkpoint``) the models run again on each recording and the changes are
+    reported (``predictor`` None: the grasp from the grounder's RGS maps); with ``headless`` a summary is
+    printed; otherwise the viewer opens. ``repair`` first completes recordings whose writer died.
     """
     import json
 
-    paths = [resolve_recording(ref, data_dir) for ref in refs]
     if not paths:
         raise OgrgError("give at least one TRIAL_ID or FILE.rrd to replay")
     if repair:
         for path in paths:
             if ensure_footer(path):
                 echo(f"repaired {path}")
-    if grounder is not None or predictor is not None:
-        if grounder is None or predictor is None:
-            raise OgrgError("re-running a model on recordings needs both a grounder and a grasp predictor")
+    if grounder is not None:
         rows = compare_with(paths, grounder, predictor)
         echo(json.dumps(rows, indent=2, default=R._json_default) if as_json else format_comparison(rows))
         return 1 if any("error" in r for r in rows) else 0
     if headless or as_json:
         summaries = [summarize(path) for path in paths]
         if as_json:
-            echo(json.dumps([{**s.__dict__, "path": str(s.path)} for s in summaries], indent=2, default=R._json_default))
+            echo(json.dumps([{**s.__dict__, "path": str(s.path)} for s in summaries], indent=2,
+                            default=R._json_default))
         else:
             echo("\n\n".join(s.format() for s in summaries))
         return 0

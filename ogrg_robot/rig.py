@@ -1,24 +1,34 @@
-"""A rig: one arm, one gripper, one fixed camera, its calibration and its safety limits.
+"""A rig: one arm, one gripper, one fixed camera, the camera's calibrated pose and the rig's safety limits.
 
 Rigs are described by TOML files (see ``rigs/example-panda.toml``) or by the name
-``sim`` for the built-in simulated Panda with a soft gripper.
+``sim`` for the built-in simulated Panda with a soft gripper. ``load_config`` reads a rig
+file once, checking every section against the dataclass that describes it (a device's
+section against its driver's config class); ``open_rig`` builds and connects the devices.
 """
 
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field
+import warnings
+from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Literal, overload
 
 import numpy as np
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import Arm, Camera, Gripper
 from ogrg_robot.perception import SceneTruth
+from ogrg_robot.registry import DriverConfig, load_driver, parse_config
 
 # The Panda's usual ready pose: elbow up, flange pointing down, above the workspace.
 PANDA_HOME_Q = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
+DeviceKind = Literal["arm", "gripper", "camera"]
+DEVICE_KINDS: tuple[DeviceKind, ...] = ("arm", "gripper", "camera")
+
+
+class CalibrationWarning(UserWarning):
+    """A calibration that can be used but should be checked or redone (stale, for another rig, another image size)."""
 
 
 @dataclass(frozen=True)
@@ -38,18 +48,62 @@ class Workspace:
         return bool(np.all(p >= np.asarray(self.lo)) and np.all(p <= np.asarray(self.hi)))
 
 
+@dataclass(frozen=True)
+class CalibrationBoard:
+    """The ChArUco board of a rig file's ``[calibration_board]``: ``squares_x`` x ``squares_y`` squares
+    of ``square_length`` metres, ArUco markers of ``marker_length`` from ``dictionary``."""
+
+    squares_x: int = 5
+    squares_y: int = 7
+    square_length: float = 0.03
+    marker_length: float = 0.022
+    dictionary: str = "DICT_5X5_100"
+
+    def __post_init__(self) -> None:
+        if self.squares_x < 2 or self.squares_y < 2:
+            raise OgrgError(f"a ChArUco board needs at least 2x2 squares, got {self.squares_x}x{self.squares_y}")
+        if not 0.0 < self.marker_length < self.square_length:
+            raise OgrgError(
+                f"board marker_length {self.marker_length} m must be positive and below square_length {self.square_length} m"
+            )
+
+
+@dataclass(frozen=True)
+class CameraCalibration:
+    """The camera's calibrated pose as ``open_rig`` applies it.
+
+    ``T_base_camera`` (4x4) maps camera-frame points to the robot base frame; ``width`` x
+    ``height`` is the image size the calibration was made at (None: not known); ``source``
+    is the file it came from, for messages.
+    """
+
+    T_base_camera: np.ndarray
+    width: int | None = None
+    height: int | None = None
+    source: Path | None = None
+
+
+@dataclass(frozen=True)
+class DeviceSpec:
+    """One device of a rig file: its driver's name and its section, parsed into the driver's config class."""
+
+    driver: str
+    config: DriverConfig
+
+
 @dataclass
 class RigConfig:
     name: str
-    driver: str | None = None  # a whole-rig driver (e.g. "sim"); else per-device sections
-    arm: dict[str, Any] = field(default_factory=dict)
-    gripper: dict[str, Any] = field(default_factory=dict)
-    camera: dict[str, Any] = field(default_factory=dict)
+    driver: str | None = None  # a whole-rig driver (e.g. "sim"); else arm, gripper and camera name theirs
+    arm: DeviceSpec | None = None
+    gripper: DeviceSpec | None = None
+    camera: DeviceSpec | None = None
     calibration: Path | None = None
     workspace: Workspace = field(default_factory=Workspace)
     speed_scale: float = 0.1  # fraction of the arm's velocity/acceleration/jerk limits
     home_q: tuple[float, ...] = PANDA_HOME_Q
     calibration_max_age_days: float = 30.0
+    calibration_board: CalibrationBoard = field(default_factory=CalibrationBoard)
     source: Path | None = None  # the file it was read from
 
     @property
@@ -63,7 +117,7 @@ class Rig:
     arm: Arm
     gripper: Gripper
     camera: Camera
-    extras: dict[str, Any] = field(default_factory=dict)
+    calibration: CameraCalibration | None = None  # the one applied to the camera by open_rig
 
     @property
     def truth(self) -> SceneTruth | None:
@@ -79,11 +133,9 @@ class Rig:
         return self.config.is_real
 
     def close(self) -> None:
-        for device in (self.arm, self.gripper, self.camera, *self.extras.values()):
-            close = getattr(device, "disconnect", None) or getattr(device, "close", None)
+        for device in (self.arm, self.gripper, self.camera):
             try:
-                if close is not None:
-                    close()
+                device.disconnect()
             except Exception:  # noqa: BLE001 - closing must reach every device
                 pass
 
@@ -95,8 +147,37 @@ def sim_config(**overrides: Any) -> RigConfig:
     return cfg
 
 
+# ----------------------------------------------------------------------------- rig files
+
+
+@dataclass(frozen=True)
+class _SafetySection:
+    """``[safety]`` of a rig file."""
+
+    workspace_min: tuple[float, float, float] = Workspace.lo
+    workspace_max: tuple[float, float, float] = Workspace.hi
+    table_z: float = 0.0
+    speed_scale: float = 0.1
+
+
+@dataclass(frozen=True)
+class _RigFile:
+    """The top level of a rig file."""
+
+    name: str
+    driver: str | None = None
+    calibration: str | None = None  # relative to the rig file
+    calibration_max_age_days: float = 30.0
+    home_q: tuple[float, ...] = PANDA_HOME_Q
+    arm: dict[str, Any] | None = None
+    gripper: dict[str, Any] | None = None
+    camera: dict[str, Any] | None = None
+    safety: dict[str, Any] = field(default_factory=dict)
+    calibration_board: dict[str, Any] = field(default_factory=dict)
+
+
 def load_config(path: str | Path) -> RigConfig:
-    """Read a rig TOML file; ``sim`` names the built-in simulated rig."""
+    """Read a rig TOML file and check it whole; ``sim`` names the built-in simulated rig."""
     if str(path) == "sim":
         return sim_config()
     path = Path(path)
@@ -106,86 +187,140 @@ def load_config(path: str | Path) -> RigConfig:
         raw = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise OgrgError(f"rig file {path} is not valid TOML: {exc}") from None
-    try:
-        safety = raw.get("safety", {})
-        ws = Workspace(
-            lo=tuple(safety.get("workspace_min", Workspace.lo)),
-            hi=tuple(safety.get("workspace_max", Workspace.hi)),
-            table_z=float(safety.get("table_z", 0.0)),
-        )
-        calibration = raw.get("calibration")
-        if calibration is not None:
-            calibration = (path.parent / calibration).resolve()
-        cfg = RigConfig(
-            name=str(raw["name"]),
-            driver=raw.get("driver"),
-            arm=dict(raw.get("arm", {})),
-            gripper=dict(raw.get("gripper", {})),
-            camera=dict(raw.get("camera", {})),
-            calibration=calibration,
-            workspace=ws,
-            speed_scale=float(safety.get("speed_scale", 0.1)),
-            home_q=tuple(float(x) for x in raw.get("home_q", PANDA_HOME_Q)),
-            calibration_max_age_days=float(raw.get("calibration_max_age_days", 30.0)),
-            source=path,
-        )
-    except KeyError as exc:
-        raise OgrgError(f"rig file {path} lacks the key {exc}; see rigs/example-panda.toml") from None
-    if not 0.0 < cfg.speed_scale <= 1.0:
-        raise OgrgError(f"rig file {path}: safety.speed_scale must be in (0, 1], got {cfg.speed_scale}")
-    if cfg.driver is None:
-        for section in ("arm", "gripper", "camera"):
-            if "driver" not in getattr(cfg, section):
-                raise OgrgError(f"rig file {path}: [{section}] needs a 'driver' entry")
-    return cfg
+    where = f"rig file {path}"
+    top = parse_config(_RigFile, raw, where)
+    safety = parse_config(_SafetySection, top.safety, f"{where}: [safety]")
+    if not 0.0 < safety.speed_scale <= 1.0:
+        raise OgrgError(f"{where}: safety.speed_scale must be in (0, 1], got {safety.speed_scale}")
+    devices: dict[str, DeviceSpec | None] = dict.fromkeys(DEVICE_KINDS)
+    sections = {"arm": top.arm, "gripper": top.gripper, "camera": top.camera}
+    if top.driver is not None:
+        given = [f"[{kind}]" for kind, section in sections.items() if section is not None]
+        if given:
+            raise OgrgError(f"{where}: driver = \"{top.driver}\" drives the whole rig; remove {', '.join(given)}")
+    else:
+        for kind, section in sections.items():
+            devices[kind] = _device(kind, section or {}, f"{where}: [{kind}]", safety.speed_scale)
+    return RigConfig(
+        name=top.name,
+        driver=top.driver,
+        arm=devices["arm"],
+        gripper=devices["gripper"],
+        camera=devices["camera"],
+        calibration=None if top.calibration is None else (path.parent / top.calibration).resolve(),
+        workspace=Workspace(lo=safety.workspace_min, hi=safety.workspace_max, table_z=safety.table_z),
+        speed_scale=safety.speed_scale,
+        home_q=top.home_q,
+        calibration_max_age_days=top.calibration_max_age_days,
+        calibration_board=parse_config(CalibrationBoard, top.calibration_board, f"{where}: [calibration_board]"),
+        source=path,
+    )
+
+
+def _device(kind: str, section: dict[str, Any], where: str, speed_scale: float) -> DeviceSpec:
+    """A device section, parsed into its driver's config class; the rig's speed scale caps an arm that sets none."""
+    values = dict(section)
+    name = values.pop("driver", None)
+    if not isinstance(name, str):
+        raise OgrgError(f"{where} needs a 'driver' entry, e.g. driver = \"<name>\"")
+    driver = load_driver(kind, name)
+    if kind == "arm" and "speed_scale" in {f.name for f in fields(driver.config_class)}:
+        values.setdefault("speed_scale", speed_scale)
+    return DeviceSpec(name, parse_config(driver.config_class, values, where, also_allowed=("driver",)))
+
+
+# ----------------------------------------------------------------------------- opening a rig
+
+DEVICE_TYPES: dict[str, type[Arm | Gripper | Camera]] = {"arm": Arm, "gripper": Gripper, "camera": Camera}
+
+
+@overload
+def build_device(kind: Literal["arm"], spec: DeviceSpec) -> Arm: ...
+@overload
+def build_device(kind: Literal["gripper"], spec: DeviceSpec) -> Gripper: ...
+@overload
+def build_device(kind: Literal["camera"], spec: DeviceSpec) -> Camera: ...
+def build_device(kind: DeviceKind, spec: DeviceSpec) -> Arm | Gripper | Camera:
+    """The device ``spec`` describes, built by its driver and not yet connected."""
+    device = load_driver(kind, spec.driver).from_config(spec.config)
+    base = DEVICE_TYPES[kind]
+    if not isinstance(device, base):
+        raise OgrgError(f"the {kind} driver '{spec.driver}' built a {type(device).__name__}, not a {base.__name__}")
+    return device
+
+
+def device_spec(config: RigConfig, kind: DeviceKind) -> DeviceSpec:
+    spec: DeviceSpec | None = getattr(config, kind)
+    if spec is None:
+        raise OgrgError(f"rig '{config.name}' has no [{kind}] and no whole-rig driver")
+    return spec
 
 
 def open_rig(
     config: RigConfig,
-    use_calibration: bool = True,
+    *,
+    calibration: CameraCalibration | None = None,
     warn: Callable[[str], None] | None = None,
     **options: Any,
 ) -> Rig:
-    """Build and connect the rig's devices by driver name, and apply its calibration.
+    """Build and connect the rig's devices by driver name, then put the camera at its calibrated pose.
 
-    ``options`` go to a whole-rig driver (the simulator takes ``seed``, ``scene`` ...).
-    ``use_calibration`` reads the rig's calibration file and sets ``rig.camera.T_base_camera``
-    from it: a real rig without one is refused before any device connects; a stale one, or
-    one made for another rig, is used and ``warn(message)`` is called (default: a
-    ``calibration.file.CalibrationWarning``). The simulated rig uses a file only when its
-    config names one. `ogrg calibrate` opens rigs with ``use_calibration=False``.
+    ``options`` go to a whole-rig driver, checked against its config class (the simulator
+    takes ``seed``, ``scene``, ``camera_size``, ``T_base_camera``). ``calibration`` sets
+    ``rig.camera.T_base_camera``; when its image size has another aspect ratio than the
+    camera streams, ``warn(message)`` is called (default: a ``CalibrationWarning``).
     """
-    from ogrg_robot.registry import load_factory
-
-    calibration = None
-    if use_calibration:
-        from calibration.file import calibration_for_rig
-
-        calibration = calibration_for_rig(config, warn=warn)
     if config.driver is not None:
-        rig = load_factory("rig", config.driver)(config, **options)
+        driver = load_driver("rig", config.driver)
+        rig_options = parse_config(driver.config_class, options, f"rig driver '{config.driver}'")
+        rig = driver.from_config(config, rig_options)
+        if not isinstance(rig, Rig):
+            raise OgrgError(f"the rig driver '{config.driver}' built a {type(rig).__name__}, not a Rig")
+    elif options:
+        raise OgrgError(f"rig '{config.name}' has one driver per device, which take no options "
+                        f"(given: {', '.join(options)})")
     else:
-        devices = []
-        try:
-            for kind in ("arm", "gripper", "camera"):
-                section = dict(getattr(config, kind))
-                if kind == "arm":  # the rig's speed limit caps the arm driver unless it sets its own
-                    section.setdefault("speed_scale", config.speed_scale)
-                device = load_factory(kind, section.pop("driver"))(section)
-                device.connect()
-                devices.append(device)
-        except BaseException:
-            for device in devices:
-                device.disconnect()
-            raise
-        arm, gripper, camera = devices
-        rig = Rig(config=config, arm=arm, gripper=gripper, camera=camera)
+        rig = _open_devices(config)
     if calibration is not None:
-        from calibration.file import apply_calibration
-
         try:
-            apply_calibration(rig, calibration, warn=warn)
+            _apply_calibration(rig, calibration, warn)
         except BaseException:
             rig.close()
             raise
     return rig
+
+
+def _open_devices(config: RigConfig) -> Rig:
+    opened: list[Arm | Gripper | Camera] = []
+    try:
+        arm = build_device("arm", device_spec(config, "arm"))
+        arm.connect()
+        opened.append(arm)
+        gripper = build_device("gripper", device_spec(config, "gripper"))
+        gripper.connect()
+        opened.append(gripper)
+        camera = build_device("camera", device_spec(config, "camera"))
+        camera.connect()
+    except BaseException:
+        for device in opened:
+            device.disconnect()
+        raise
+    return Rig(config=config, arm=arm, gripper=gripper, camera=camera)
+
+
+def _apply_calibration(rig: Rig, calibration: CameraCalibration, warn: Callable[[str], None] | None) -> None:
+    """The pose does not depend on the stream's resolution, but another aspect ratio hints at another
+    camera or mode than the one calibrated: that is warned about."""
+    k = rig.camera.intrinsics
+    width, height = calibration.width, calibration.height
+    if width is not None and height is not None and width * k.height != height * k.width:
+        message = (
+            f"calibration {calibration.source} was made at {width}x{height} but rig '{rig.name}' streams "
+            f"{k.width}x{k.height}: check it is the same camera, or recalibrate"
+        )
+        if warn is not None:
+            warn(message)
+        else:
+            warnings.warn(message, CalibrationWarning, stacklevel=3)
+    rig.camera.T_base_camera = np.array(calibration.T_base_camera, dtype=float)
+    rig.calibration = calibration

@@ -8,12 +8,19 @@ camera frame are read, and the calibration file and safety settings are checked.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Callable, TypeVar
 
 import numpy as np
 
 from ogrg_robot.errors import OgrgError
-from ogrg_robot.rig import RigConfig
+from ogrg_robot.hardware import Arm, Camera, Gripper
+from ogrg_robot.rig import CameraCalibration, DeviceKind, Rig, RigConfig, build_device, device_spec, open_rig
+
+# Where the calibration comes from: given a warn function, the calibrated pose (None: the
+# camera's own), or OgrgError saying why there is none. The command layer passes
+# ``functools.partial(calibration.file.calibrated_pose, config)``.
+CalibrationSource = Callable[[Callable[[str], None]], CameraCalibration | None]
+D = TypeVar("D", Arm, Gripper, Camera)
 
 # What to look at when a device cannot be reached, by kind: after the hint in the error itself.
 DEVICE_FIXES = {
@@ -45,43 +52,49 @@ class CheckResult:
         return "warn" if self.warning else "ok"
 
 
-def check_rig(config: RigConfig) -> list[CheckResult]:
-    """Check every device and setting of ``config``; never raises for what it finds."""
+def check_rig(config: RigConfig, calibration: CalibrationSource | None = None) -> list[CheckResult]:
+    """Check every device and setting of ``config``, and the calibration ``calibration`` gives; never raises
+    for what it finds. Without ``calibration`` the calibration is reported as not checked."""
     results = [_check_safety(config)]
-    devices: dict[str, Any] = {}
+    rig: Rig | None = None
+    devices: list[Arm | Gripper | Camera] = []
+    camera: Camera | None = None
     if config.driver is not None:
-        results += _check_whole_rig(config, devices)
+        rig, whole = _check_whole_rig(config)
+        results += whole
+        camera = None if rig is None else rig.camera
     else:
-        for kind in ("arm", "gripper", "camera"):
-            result, device = _check_device(kind, dict(getattr(config, kind)), config)
-            results.append(result)
-            if device is not None:
-                devices[kind] = device
+        arm_result, arm = _check_device("arm", config, lambda: build_device("arm", device_spec(config, "arm")),
+                                        _read_arm)
+        gripper_result, gripper = _check_device(
+            "gripper", config, lambda: build_device("gripper", device_spec(config, "gripper")), _read_gripper)
+        camera_result, camera = _check_device(
+            "camera", config, lambda: build_device("camera", device_spec(config, "camera")), _read_camera)
+        results += [arm_result, gripper_result, camera_result]
+        devices = [d for d in (arm, gripper, camera) if d is not None]
     try:
-        results.append(_check_calibration(config, devices.get("camera")))
+        results.append(_check_calibration(config, calibration, camera))
     finally:
-        for device in devices.values():
+        if rig is not None:
+            rig.close()
+        for device in devices:
             _disconnect(device)
     return results
 
 
-def _disconnect(device: Any) -> None:
+def _disconnect(device: Arm | Gripper | Camera) -> None:
     try:
         device.disconnect()
     except Exception:  # noqa: BLE001 - closing must reach every device
         pass
 
 
-def _check_device(kind: str, section: dict, config: RigConfig) -> tuple[CheckResult, Any]:
-    """Load the driver, build the device, connect, read one state. Returns the connected device or None."""
-    from ogrg_robot.registry import load_factory
-
-    name = section.pop("driver", None)
-    if name is None:
-        return CheckResult(kind, False, f"[{kind}] has no driver", f"set driver = \"...\" in [{kind}] of {config.source}"), None
+def _check_device(kind: DeviceKind, config: RigConfig, build: Callable[[], D],
+                  read: Callable[[D, RigConfig], CheckResult]) -> tuple[CheckResult, D | None]:
+    """Build the device, connect, read one state. Returns the connected device, or None."""
+    name = device_spec(config, kind).driver
     try:
-        factory = load_factory(kind, name)
-        device = factory(section)
+        device = build()
     except OgrgError as exc:
         return CheckResult(kind, False, f"{name}: {exc}", f"fix [{kind}] in {config.source}"), None
     except Exception as exc:  # noqa: BLE001 - a driver's own bug, reported not raised
@@ -93,7 +106,7 @@ def _check_device(kind: str, section: dict, config: RigConfig) -> tuple[CheckRes
         _disconnect(device)
         return CheckResult(kind, False, f"{name}: {_one_line(exc)}", DEVICE_FIXES[kind]), None
     try:
-        result = READERS[kind](device, config)
+        result = read(device, config)
     except Exception as exc:  # noqa: BLE001
         _disconnect(device)
         return CheckResult(kind, False, f"{name}: connected, but reading its state failed: {_one_line(exc)}",
@@ -102,27 +115,30 @@ def _check_device(kind: str, section: dict, config: RigConfig) -> tuple[CheckRes
     return result, device
 
 
-def _check_whole_rig(config: RigConfig, devices: dict[str, Any]) -> list[CheckResult]:
-    from ogrg_robot.rig import open_rig
-
+def _check_whole_rig(config: RigConfig) -> tuple[Rig | None, list[CheckResult]]:
     try:
         rig = open_rig(config)
     except Exception as exc:  # noqa: BLE001
-        return [CheckResult("rig", False, f"{config.driver}: {_one_line(exc)}", f"check the rig driver '{config.driver}'")]
-    devices.update(arm=rig.arm, gripper=rig.gripper, camera=rig.camera)
+        return None, [CheckResult("rig", False, f"{config.driver}: {_one_line(exc)}",
+                                  f"check the rig driver '{config.driver}'")]
     out = []
-    for kind in ("arm", "gripper", "camera"):
+    reads: list[tuple[str, Callable[[], CheckResult]]] = [
+        ("arm", lambda: _read_arm(rig.arm, config)),
+        ("gripper", lambda: _read_gripper(rig.gripper, config)),
+        ("camera", lambda: _read_camera(rig.camera, config)),
+    ]
+    for kind, read in reads:
         try:
-            result = READERS[kind](devices[kind], config)
+            result = read()
             result.detail = f"{config.driver}: {result.detail}"
         except Exception as exc:  # noqa: BLE001
             result = CheckResult(kind, False, f"{config.driver}: reading its state failed: {_one_line(exc)}",
                                  DEVICE_FIXES[kind])
         out.append(result)
-    return out
+    return rig, out
 
 
-def _read_arm(arm, config: RigConfig) -> CheckResult:
+def _read_arm(arm: Arm, config: RigConfig) -> CheckResult:
     from ogrg_robot.motion.limits import limits_for
 
     state = arm.joint_state()
@@ -132,7 +148,7 @@ def _read_arm(arm, config: RigConfig) -> CheckResult:
     if not limits.contains(q, tol=1e-3):
         j = int(np.argmax(np.maximum(limits.q_lo - q, q - limits.q_hi)))
         return CheckResult("arm", False, f"{detail}: joint {j + 1} is outside the {arm.model} limits",
-                           f"is [arm] model right? (panda or fr3); move the arm into its limits in Desk")
+                           "is [arm] model right? (panda or fr3); move the arm into its limits in Desk")
     home = np.asarray(config.home_q, dtype=float)
     if not limits.contains(home):
         j = int(np.argmax(np.maximum(limits.q_lo - home, home - limits.q_hi)))
@@ -143,9 +159,8 @@ def _read_arm(arm, config: RigConfig) -> CheckResult:
     return CheckResult("arm", True, f"{detail}, {distance:.2f} rad from home")
 
 
-def _read_gripper(gripper, config: RigConfig) -> CheckResult:
-    describe = getattr(gripper, "describe", None)
-    name = describe() if callable(describe) else type(gripper).__name__
+def _read_gripper(gripper: Gripper, config: RigConfig) -> CheckResult:
+    name = gripper.describe()
     holding = gripper.holding()
     width = gripper.width()
     parts = [name, "closed" if gripper.is_closed else "open"]
@@ -155,7 +170,7 @@ def _read_gripper(gripper, config: RigConfig) -> CheckResult:
     return CheckResult("gripper", True, ", ".join(parts))
 
 
-def _read_camera(camera, config: RigConfig) -> CheckResult:
+def _read_camera(camera: Camera, config: RigConfig) -> CheckResult:
     frame = camera.capture()
     k = frame.intrinsics
     valid = np.isfinite(frame.depth)
@@ -172,17 +187,12 @@ def _read_camera(camera, config: RigConfig) -> CheckResult:
     return CheckResult("camera", True, detail)
 
 
-READERS: dict[str, Callable[[Any, RigConfig], CheckResult]] = {
-    "arm": _read_arm, "gripper": _read_gripper, "camera": _read_camera,
-}
-
-
 def _check_safety(config: RigConfig) -> CheckResult:
     ws = config.workspace
     lo, hi = np.asarray(ws.lo, dtype=float), np.asarray(ws.hi, dtype=float)
     detail = (f"speed scale {config.speed_scale:.2f}, workspace [{', '.join(f'{x:.2f}' for x in lo)}] .. "
               f"[{', '.join(f'{x:.2f}' for x in hi)}] m, table at z = {ws.table_z:.3f} m")
-    if lo.shape != (3,) or hi.shape != (3,) or np.any(lo >= hi):
+    if np.any(lo >= hi):
         return CheckResult("safety", False, detail, "[safety] workspace_min must be below workspace_max on x, y and z")
     if ws.table_z > hi[2]:
         return CheckResult("safety", False, detail, "[safety] table_z lies above the workspace box: fix table_z")
@@ -192,26 +202,28 @@ def _check_safety(config: RigConfig) -> CheckResult:
     return CheckResult("safety", True, detail)
 
 
-def _check_calibration(config: RigConfig, camera) -> CheckResult:
-    from calibration.file import calibration_for_rig
-
+def _check_calibration(config: RigConfig, calibration: CalibrationSource | None, camera: Camera | None) -> CheckResult:
+    if calibration is None:
+        return CheckResult("calibration", True, "not checked", warning="no calibration source was given to the check")
     warnings: list[str] = []
     try:
-        cal = calibration_for_rig(config, warn=warnings.append)
+        cal = calibration(warnings.append)
     except OgrgError as exc:
         source = config.source or "RIG.toml"
         return CheckResult("calibration", False, str(exc), f"run `ogrg calibrate --rig {source}`")
     if cal is None:
         return CheckResult("calibration", True, "none (the simulated camera's own pose)")
-    detail = cal.summary()
-    if camera is not None and cal.intrinsics is not None:
-        try:
-            k = camera.intrinsics
-        except Exception:  # noqa: BLE001 - reported by the camera's own check
-            k = None
-        if k is not None and (k.width, k.height) != (cal.intrinsics.width, cal.intrinsics.height):
-            warnings.append(f"made at {cal.intrinsics.width}x{cal.intrinsics.height}, the camera streams "
-                            f"{k.width}x{k.height}: same camera? recalibrate if not")
+    detail = f"camera pose from {cal.source}" if cal.source is not None else "camera pose given"
+    if cal.width is not None and cal.height is not None:
+        detail += f", made at {cal.width}x{cal.height}"
+        if camera is not None:
+            try:
+                k = camera.intrinsics
+            except Exception:  # noqa: BLE001 - reported by the camera's own check
+                k = None
+            if k is not None and (k.width, k.height) != (cal.width, cal.height):
+                warnings.append(f"made at {cal.width}x{cal.height}, the camera streams {k.width}x{k.height}: same "
+                                "camera? recalibrate if not")
     return CheckResult("calibration", True, detail, warning="; ".join(warnings))
 
 

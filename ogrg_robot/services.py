@@ -1,16 +1,26 @@
-"""Builds the loop's collaborators (grounder, grasp predictor, ledger, recorder) by name.
+"""Builds the loop's services (grounder, grasp predictor, kinematics) by name: one builder for every command.
 
-Shared by `ogrg trial`, `ogrg eval` and `ogrg replay`, so they pick models the same way.
+``ogrg trial``, ``ogrg eval``, ``ogrg replay`` and the benchmarks all call ``build_services``, so one set of
+flags (a ``Choice`` and an ``InferenceConfig``) picks and configures the models the same way everywhere. The
+command layer adds the bookkeeping (ledger, recorder, confirmation) it owns.
 """
 
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from ogrg_robot.errors import OgrgError
+from ogrg_robot.model.inference_config import DEFAULT_INFERENCE, InferenceConfig
 from ogrg_robot.rig import Rig
+
+if TYPE_CHECKING:
+    from ogrg_robot.loop import Services, TrialLedger
+    from ogrg_robot.motion.kinematics import ArmKinematics
+    from ogrg_robot.perception import GraspPredictor, Grounder
+    from ogrg_robot.record import TrialRecorder
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
 SHIPPED_GROUNDER = WEIGHTS_DIR / "ogrg-tiny-rga.safetensors"
@@ -19,10 +29,15 @@ SHIPPED_RGS = WEIGHTS_DIR / "ogrg-tiny-rgs.safetensors"
 
 GROUNDERS = ("auto", "model", "oracle")
 GRASPS = ("auto", "mgn", "geometric", "rgs")
+TASKS = ("rga", "rgs")
 
 
 def shipped_model_available() -> bool:
     return SHIPPED_GROUNDER.is_file() and SHIPPED_MGN.is_file()
+
+
+def shipped_grounder(task: str) -> Path:
+    return SHIPPED_RGS if task == "rgs" else SHIPPED_GROUNDER
 
 
 def file_hash(path: Path | None) -> str:
@@ -53,6 +68,8 @@ def resolve_choice(grounder: str, grasp: str, task: str, simulated: bool = True)
         raise OgrgError(f"unknown grounder '{grounder}'; choose one of {', '.join(GROUNDERS)}")
     if grasp not in GRASPS:
         raise OgrgError(f"unknown grasp predictor '{grasp}'; choose one of {', '.join(GRASPS)}")
+    if task not in TASKS:
+        raise OgrgError(f"unknown task '{task}'; choose one of {', '.join(TASKS)}")
     if task == "rgs" or grasp == "rgs":
         if grounder == "oracle":
             raise OgrgError("the rgs grasp comes from an RGS model's quality/angle/width maps, which the oracle "
@@ -67,87 +84,69 @@ def resolve_choice(grounder: str, grasp: str, task: str, simulated: bool = True)
 
 
 def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, task: str = "rga",
-                  one_region: bool = True, views: str | None = None,
-                  mask_threshold: float | None = None, region_rule: str | None = None,
-                  relations: str | None = None):
-    """The oracle, or the network from ``checkpoint`` (default: the shipped one for ``task``).
-
-    ``one_region``: the network keeps only its mask's likeliest connected region (OGRGGrounder);
-    ``views``: the flipped views whose masks it averages (inference.VIEWS; default: OGRGGrounder's, all for RGA);
-    ``mask_threshold``: replaces the checkpoint's mask probability threshold;
-    ``region_rule``: how that region is chosen (inference.REGION_RULES; default: by mean probability);
-    ``relations``: how Rel instructions are grounded (inference.RELATIONS; default: geometric for RGA).
-    """
+                  inference: InferenceConfig = DEFAULT_INFERENCE) -> Grounder:
+    """The oracle (``rig``'s ground truth), or the network from ``checkpoint`` (default: the shipped one for
+    ``task``) configured by ``inference`` and wrapped in the test-time views it names."""
     if name == "oracle":
         if rig is None or rig.truth is None:
             raise OgrgError("the oracle grounder needs simulated ground truth: use --rig sim or --grounder model")
         from ogrg_robot.grounders.oracle import OracleGrounder
 
         return OracleGrounder(rig.truth)
-    path = Path(checkpoint) if checkpoint else (SHIPPED_RGS if task == "rgs" else SHIPPED_GROUNDER)
+    path = Path(checkpoint) if checkpoint else shipped_grounder(task)
     if not path.is_file():
         raise OgrgError(f"no grounding checkpoint at {path}: train one with `ogrg train --task {task}` "
                         "or pass --grounder oracle on the simulated rig")
     from ogrg_robot.model.inference import load_grounder
+    from ogrg_robot.model.views import with_views
 
-    grounder = load_grounder(path)
-    grounder.one_region = one_region
-    if region_rule is not None:
-        from ogrg_robot.model.inference import REGION_RULES
-
-        if region_rule not in REGION_RULES:
-            raise OgrgError(f"unknown --region-rule '{region_rule}'; choose one of {', '.join(REGION_RULES)}")
-        grounder.region_rule = region_rule
-    if relations is not None:
-        from ogrg_robot.model.inference import RELATIONS
-
-        if relations not in RELATIONS:
-            raise OgrgError(f"unknown --relations '{relations}'; choose one of {', '.join(RELATIONS)}")
-        grounder.relations = relations
-    if views is not None:
-        from ogrg_robot.model.inference import VIEWS
-
-        if views not in VIEWS:
-            raise OgrgError(f"unknown --views '{views}'; choose one of {', '.join(VIEWS)}")
-        grounder.views = views
-    if mask_threshold is not None:
-        from ogrg_robot.model.config import with_mask_threshold
-
-        grounder.config = with_mask_threshold(grounder.config, mask_threshold)
+    check_instruction: Callable[[str], object] | None = None
     if task == "rga" or checkpoint is None:
         # RGA models (and the shipped RGS one) learn from `ogrg collect` scenes: the simulated
         # catalog's words are all they know, so anything else is refused by name, as the oracle does.
         from ogrg_robot import language
 
-        grounder.check_instruction = language.parse
-    return grounder
+        check_instruction = language.parse
+    return with_views(load_grounder(path, inference=inference, check_instruction=check_instruction))
 
 
-def make_predictor(name: str, checkpoint: Path | None = None, mgn_pick: str = "checked", table_z: float = 0.0):
-    """The grasp predictor ``name``; ``table_z``: the rig's table height, which the hand-collision checks ignore."""
+def make_predictor(name: str, checkpoint: Path | None = None, inference: InferenceConfig = DEFAULT_INFERENCE,
+                   table_z: float = 0.0) -> GraspPredictor | None:
+    """The grasp predictor ``name`` (None for "rgs": the grounder's maps give the grasp); ``table_z``: the rig's
+    table height, which the hand-collision checks ignore."""
     if name == "rgs":
-        return None  # the RGS grounder's Q/Theta/P maps give the grasp
+        return None
     if name == "geometric":
         from ogrg_robot.grasp.geometric import GeometricGraspPredictor
 
         return GeometricGraspPredictor(table_z=table_z)
     path = Path(checkpoint) if checkpoint else SHIPPED_MGN
     if not path.is_file():
-        raise OgrgError(f"no MGN checkpoint at {path}: train one with `ogrg train --task mgn` or pass --grasp geometric")
-    from ogrg_robot.model.inference import load_predictor
+        raise OgrgError(f"no MGN checkpoint at {path}: train one with `ogrg train --task mgn` "
+                        "or pass --grasp geometric")
+    from ogrg_robot.model.mgn_grasp import load_predictor
 
-    return load_predictor(path, pick=mgn_pick, table_z=table_z)
+    return load_predictor(path, inference=inference, table_z=table_z)
 
 
-def eval_services(rig: Rig, choice: Choice, checkpoint: Path | None = None, mgn_checkpoint: Path | None = None,
-                  one_region: bool = True, views: str | None = None, mask_threshold: float | None = None,
-                  mgn_pick: str = "checked", region_rule: str | None = None, relations: str | None = None):
-    """The loop's services for evaluations and benchmarks on ``rig``: the chosen grounder and grasp predictor, IK."""
+def build_services(rig: Rig | None, choice: Choice, *, checkpoint: Path | None = None,
+                   mgn_checkpoint: Path | None = None, inference: InferenceConfig = DEFAULT_INFERENCE,
+                   kinematics: ArmKinematics | None = None, ledger: TrialLedger | None = None,
+                   recorder_factory: Callable[[str, dict], TrialRecorder] | None = None,
+                   confirm: Callable[[str], bool] | None = None, operator: str = "") -> Services:
+    """The loop's services for ``rig`` (None: no rig, e.g. replaying recordings; no oracle then).
+
+    ``choice`` names the grounder and the grasp predictor, ``checkpoint`` / ``mgn_checkpoint`` replace the
+    shipped models and ``inference`` configures both. ``kinematics``: default a new ArmKinematics. The rest is
+    the command's bookkeeping, handed to the loop as it is.
+    """
     from ogrg_robot.loop import Services
     from ogrg_robot.motion.kinematics import ArmKinematics
 
-    return Services(grounder=make_grounder(choice.grounder, rig, checkpoint, choice.task, one_region=one_region,
-                                           views=views, mask_threshold=mask_threshold, region_rule=region_rule,
-                                           relations=relations),
-                    predictor=make_predictor(choice.grasp, mgn_checkpoint, mgn_pick, rig.config.workspace.table_z),
-                    kinematics=ArmKinematics())
+    grounder = make_grounder(choice.grounder, rig, checkpoint, choice.task, inference=inference)
+    table_z = rig.config.workspace.table_z if rig is not None else 0.0
+    predictor = make_predictor(choice.grasp, mgn_checkpoint, inference=inference, table_z=table_z)
+    model_file = (checkpoint or shipped_grounder(choice.task)) if choice.grounder == "model" else None
+    return Services(grounder=grounder, predictor=predictor, kinematics=kinematics or ArmKinematics(), ledger=ledger,
+                    recorder_factory=recorder_factory, confirm=confirm, operator=operator,
+                    checkpoint_hash=file_hash(model_file))

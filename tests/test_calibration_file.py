@@ -10,14 +10,14 @@ from calibration.file import (
     Calibration,
     CalibrationWarning,
     Residuals,
-    apply_calibration,
+    calibrated_pose,
     calibration_for_rig,
     load_calibration,
     save_calibration,
 )
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import CameraIntrinsics
-from ogrg_robot.rig import Rig, load_config, sim_config
+from ogrg_robot.rig import CameraCalibration, load_config, open_rig, sim_config
 
 T_BASE_CAMERA = np.array([[0.0, -1.0, 0.0, 0.55], [-1.0, 0.0, 0.0, 0.01], [0.0, 0.0, -1.0, 0.75], [0, 0, 0, 1.0]])
 NOW = datetime(2025, 6, 1, 12, 0, tzinfo=timezone.utc)
@@ -48,7 +48,7 @@ def real_rig_file(tmp_path, calibration_line="", max_age=30):
         f"{calibration_line}\n"
         f"calibration_max_age_days = {max_age}\n"
         '[arm]\ndriver = "franky"\nhost = "172.16.0.2"\n'
-        '[gripper]\ndriver = "dhas-modbus"\n'
+        '[gripper]\ndriver = "dhas-modbus"\nhost = "192.168.1.20"\ncoil = 0\n'
         '[camera]\ndriver = "realsense"\n'
     )
     return path
@@ -84,7 +84,7 @@ def test_a_non_rigid_transform_is_refused(tmp_path):
 def test_real_rig_without_calibration_refuses_with_a_clear_message(tmp_path):
     config = load_config(real_rig_file(tmp_path))
     with pytest.raises(OgrgError) as exc:
-        calibration_for_rig(config)
+        calibrated_pose(config)
     message = str(exc.value)
     assert message.startswith("rig 'lab-panda' has no calibration file: run `ogrg calibrate --rig ")
     assert str(tmp_path / "lab.toml") in message and "\n" not in message
@@ -93,7 +93,7 @@ def test_real_rig_without_calibration_refuses_with_a_clear_message(tmp_path):
 def test_real_rig_whose_calibration_file_is_missing_refuses(tmp_path):
     config = load_config(real_rig_file(tmp_path, 'calibration = "cal.toml"'))
     with pytest.raises(OgrgError, match=r"calibration file .*cal.toml does not exist: run `ogrg calibrate"):
-        calibration_for_rig(config)
+        calibrated_pose(config)
 
 
 def test_fresh_calibration_is_used_silently(tmp_path, recwarn):
@@ -110,8 +110,8 @@ def test_stale_calibration_warns(tmp_path):
     with pytest.warns(CalibrationWarning, match=r"is 10 days old \(limit 7 days\): recalibrate"):
         cal = calibration_for_rig(config, now=NOW + timedelta(days=10))
     assert cal is not None
-    seen = []
-    calibration_for_rig(config, now=NOW + timedelta(days=10), warn=seen.append)
+    seen: list[str] = []
+    calibrated_pose(config, seen.append, now=NOW + timedelta(days=10))
     assert len(seen) == 1 and "10 days old" in seen[0]
 
 
@@ -127,26 +127,32 @@ def test_calibration_made_for_another_rig_warns(tmp_path):
 
 
 def test_sim_rig_uses_a_calibration_only_when_given(tmp_path):
-    assert calibration_for_rig(sim_config()) is None
-    path = save_calibration(make_calibration(rig="sim"), tmp_path / "sim.toml")
-    cal = calibration_for_rig(sim_config(calibration=path), now=NOW)
-    assert np.allclose(cal.T_base_camera, T_BASE_CAMERA)
-
-
-class _Camera:
-    def __init__(self, width, height):
-        self.intrinsics = CameraIntrinsics(300.0, 300.0, 159.5, 119.5, width, height)
-        self.T_base_camera = np.eye(4)
-
-
-def test_apply_calibration_sets_the_camera_pose(tmp_path):
+    assert calibrated_pose(sim_config()) is None
     path = save_calibration(make_calibration(rig="sim", width=1280, height=960), tmp_path / "sim.toml")
-    rig = Rig(config=sim_config(calibration=path), arm=None, gripper=None, camera=_Camera(320, 240))
-    cal = apply_calibration(rig, now=NOW)
-    assert rig.extras["calibration"] is cal
-    assert cal is not None and np.allclose(rig.camera.T_base_camera, T_BASE_CAMERA)
+    cal = calibrated_pose(sim_config(calibration=path), now=NOW)
+    assert isinstance(cal, CameraCalibration)
+    assert np.allclose(cal.T_base_camera, T_BASE_CAMERA)
+    assert (cal.width, cal.height, cal.source) == (1280, 960, path)
+
+
+def test_open_rig_puts_the_camera_at_the_calibrated_pose(tmp_path):
+    path = save_calibration(make_calibration(rig="sim", width=1280, height=960), tmp_path / "sim.toml")
+    cal = calibrated_pose(sim_config(calibration=path), now=NOW)
+    rig = open_rig(sim_config(), calibration=cal, camera_size=(320, 240))
+    try:
+        assert rig.calibration is cal
+        assert np.allclose(rig.camera.T_base_camera, T_BASE_CAMERA)
+        assert np.allclose(rig.camera.capture().T_base_camera, T_BASE_CAMERA)
+    finally:
+        rig.close()
     # Another aspect ratio hints at another camera mode: used, with a warning.
-    rig = Rig(config=sim_config(calibration=path), arm=None, gripper=None, camera=_Camera(320, 320))
     with pytest.warns(CalibrationWarning, match="was made at 1280x960 but rig 'sim' streams 320x320"):
-        apply_calibration(rig, now=NOW)
-    assert np.allclose(rig.camera.T_base_camera, T_BASE_CAMERA)
+        rig = open_rig(sim_config(), calibration=cal, camera_size=(320, 320))
+    rig.close()
+    seen: list[str] = []
+    rig = open_rig(sim_config(), calibration=cal, warn=seen.append, camera_size=(320, 320))
+    try:
+        assert np.allclose(rig.camera.T_base_camera, T_BASE_CAMERA)
+        assert len(seen) == 1 and "streams 320x320" in seen[0]
+    finally:
+        rig.close()

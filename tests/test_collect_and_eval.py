@@ -79,6 +79,80 @@ def test_protocol_scenes_need_the_spatial_words(tmp_path):
             assert language.resolve(ins["text"], objects) == ins["target"], ins["text"]
 
 
+def test_collection_and_evaluation_draw_backgrounds_from_their_side_of_the_split(collected, tmp_path):
+    """The split in ogrg_robot.sim.textures, as `ogrg collect --backgrounds` and `ogrg eval`'s seen/unseen use it."""
+    from ogrg_robot.evaluate import PAPER_SETTINGS, paper_case
+    from ogrg_robot.sim.collect import sample_spec
+    from ogrg_robot.sim.textures import HELDOUT_BACKGROUNDS, TRAIN_BACKGROUNDS
+
+    train, heldout = set(TRAIN_BACKGROUNDS), set(HELDOUT_BACKGROUNDS)
+    assert train and heldout and not train & heldout
+    assert {int(np.load(p)["background"]) for p in collected.glob("scene_*.npz")} <= train  # the default: train
+    out = tmp_path / "heldout"  # what `ogrg collect --backgrounds heldout` runs
+    assert collect(CollectConfig(out_dir=out, scenes=2, grasps_per_scene=0, backgrounds="heldout", protocol_share=0.5),
+                   progress=False) == 2
+    assert {int(np.load(p)["background"]) for p in out.glob("scene_*.npz")} <= heldout
+    for backgrounds, pool in (("train", train), ("heldout", heldout)):  # many draws of the collector's sampler
+        cfg = CollectConfig(out_dir=tmp_path, backgrounds=backgrounds, protocol_share=0.5)
+        drawn = {sample_spec(cfg, np.random.default_rng([3, index])).background for index in range(30)}
+        assert drawn <= pool and len(drawn) > 3, (backgrounds, drawn)
+    for index in range(3 * len(PAPER_SETTINGS)):  # the paper protocol: seen on training, unseen on held-out ones
+        case = paper_case(index, seed=4242)
+        assert case.spec.background in (heldout if case.setting.startswith("unseen/") else train), case.setting
+
+
+@pytest.fixture
+def collector(tmp_path):
+    from ogrg_robot.sim.collect import SceneCollector
+
+    c = SceneCollector(CollectConfig(out_dir=tmp_path, scenes=3, seed=7, grasps_per_scene=2, min_objects=3,
+                                     max_objects=5))
+    yield c
+    c.rig.close()
+
+
+SCENE_WITH_TWO_PICKS = 1  # seed 7: both of its grasp attempts plan, and the arm moves in each
+
+
+def test_a_blocked_arm_during_an_attempt_is_a_failed_grasp(collector, monkeypatch):
+    from ogrg_robot.errors import DriverError
+
+    moves = []
+
+    def blocked(trajectory):
+        moves.append(trajectory.label)
+        raise DriverError(f"joint 4 lags its target during '{trajectory.label}': the arm is blocked (collision)")
+
+    monkeypatch.setattr(collector.rig.arm, "follow", blocked)
+    grasps = collector.collect_scene(SCENE_WITH_TWO_PICKS)["grasps"]
+    assert moves == ["descend", "descend"]  # the approach is a teleport; each attempt stopped at its first move
+    assert grasps.shape == (2, 5) and (grasps[:, 3] == 0).all()
+
+
+def test_a_bug_during_an_attempt_propagates_instead_of_becoming_a_negative_label(collector, monkeypatch):
+    from ogrg_robot.motion import pick
+
+    def broken(trajectory):
+        raise ValueError("trajectory has NaN joint targets")
+
+    with monkeypatch.context() as m:
+        m.setattr(collector.rig.arm, "follow", broken)
+        with pytest.raises(ValueError, match="NaN joint targets"):
+            collector.collect_scene(SCENE_WITH_TWO_PICKS)
+
+    real_plan_pick = pick.plan_pick
+
+    def plan_with_an_unknown_step(*args, **kwargs):
+        plan = real_plan_pick(*args, **kwargs)
+        if isinstance(plan, pick.PickPlan):
+            plan.steps.insert(3, "wiggle")  # a step no executor knows
+        return plan
+
+    monkeypatch.setattr(pick, "plan_pick", plan_with_an_unknown_step)
+    with pytest.raises(TypeError, match="unknown pick plan step 'wiggle'"):
+        collector.collect_scene(SCENE_WITH_TWO_PICKS)
+
+
 class _GroundTruthGrounder:
     """Returns the true mask (read from the file, as a perfect model would), or a shifted/empty one."""
 
@@ -144,7 +218,8 @@ def test_a_few_training_steps_lower_the_grounding_and_mgn_losses(collected, tmp_
     first, last = np.mean([l for _, l in m.losses[:3]]), np.mean([l for _, l in m.losses[-3:]])
     assert last < first, m.losses
     # The exported files are what `ogrg trial --checkpoint/--mgn-checkpoint` load.
-    from ogrg_robot.model.inference import load_grounder, load_predictor
+    from ogrg_robot.model.inference import load_grounder
+    from ogrg_robot.model.mgn_grasp import load_predictor
 
     frame, _ = load_scene_frame(scene_path(collected, 0))
     grounding = load_grounder(tmp_path / "g.safetensors").ground(frame, "pick up the red cup")
@@ -238,7 +313,7 @@ def test_two_worker_processes_give_the_same_grasp_report_as_one():
     from ogrg_robot import services
     from ogrg_robot.evaluate import eval_grasp
 
-    make = functools.partial(services.eval_services, choice=services.Choice("oracle", "geometric", "rga"))
+    make = functools.partial(services.build_services, choice=services.Choice("oracle", "geometric", "rga"))
     one = eval_grasp(make, protocol="mixed", cases=12, seed=3, progress=False)
     two = eval_grasp(make, protocol="mixed", cases=12, seed=3, progress=False, workers=2)
     assert one.method == two.method == "oracle+geometric"
@@ -252,7 +327,7 @@ def test_flip_augmentation_draws_each_view_with_its_flipped_words_and_masks(coll
 
     from ogrg_robot.model.backbones import load_tokenizer
     from ogrg_robot.model.config import preset_config
-    from ogrg_robot.model.inference import flipped_instruction
+    from ogrg_robot.model.views import flipped_instruction
     from ogrg_robot.model.preprocess import tokenize
     from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
     from ogrg_robot.train.rga import GroundingDataset

@@ -9,9 +9,9 @@ import time
 import pytest
 from loopback_peers import ModbusServer, free_port
 
-from drivers.dhas import DhasGripper, modbus_gripper, serial_gripper
+from drivers.dhas import DhasGripper, ModbusDhasConfig, ModbusDhasGripper, SerialDhasConfig, SerialDhasGripper
 from ogrg_robot.errors import DriverError, OgrgError
-from ogrg_robot.registry import load_factory
+from ogrg_robot.registry import load_driver, parse_config
 
 NO_SETTLE = {"close_settle_s": 0.0, "open_settle_s": 0.0}
 
@@ -22,13 +22,23 @@ def server():
         yield srv
 
 
+def modbus_gripper(section: dict) -> DhasGripper:
+    """The gripper a rig file's [gripper] section (without its driver key) describes."""
+    return ModbusDhasGripper.from_config(parse_config(ModbusDhasConfig, section, "[gripper]", ("driver",)))
+
+
+def serial_gripper(section: dict) -> DhasGripper:
+    return SerialDhasGripper.from_config(parse_config(SerialDhasConfig, section, "[gripper]", ("driver",)))
+
+
 def _modbus(server: ModbusServer, **keys) -> DhasGripper:
     return modbus_gripper({"host": "127.0.0.1", "port": server.port, **NO_SETTLE, **keys})
 
 
-def test_rig_file_driver_names_load_these_factories():
-    assert load_factory("gripper", "dhas-modbus") is modbus_gripper
-    assert load_factory("gripper", "dhas-serial") is serial_gripper
+def test_rig_file_driver_names_load_these_drivers():
+    assert load_driver("gripper", "dhas-modbus") is ModbusDhasGripper
+    assert load_driver("gripper", "dhas-serial") is SerialDhasGripper
+    assert ModbusDhasGripper.config_class is ModbusDhasConfig and SerialDhasGripper.config_class is SerialDhasConfig
 
 
 def test_modbus_coil_follows_close_and_open(server):
@@ -131,7 +141,9 @@ def test_wrong_device_id_is_refused_at_connect_with_a_fix(server):
         ({}, "exactly one of coil"),
         ({"coil": 1, "bit": 3}, "needs register"),
         ({"register": 1, "bit": 16}, "bit must be 0..15"),
-        ({"coil": 1, "colour": "red"}, "unknown key"),
+        ({"coil": 1, "colour": "red"}, r"^\[gripper\] has unknown key 'colour'; allowed: driver, close_settle_s, "),
+        ({"coil": "1"}, r"^\[gripper\] coil must be an integer, got '1'$"),
+        ({"coil": 1, "close_when_energised": 1}, r"close_when_energised must be true or false, got 1"),
     ],
 )
 def test_bad_modbus_sections_are_refused(keys, message):

@@ -15,12 +15,13 @@ import numpy as np
 import pytest
 from loopback_peers import FrankySim
 
-from drivers.franka import FrankaHand, FrankyArm
+from drivers.franka import FrankaHand, FrankaHandConfig, FrankyArm, FrankyArmConfig
 from ogrg_robot.errors import DriverError, OgrgError
+from ogrg_robot.hardware import JointState
 from ogrg_robot.motion.kinematics import ArmKinematics
 from ogrg_robot.motion.limits import limits_for
 from ogrg_robot.motion.trajectory import chain_joint_moves, plan_joint_move
-from ogrg_robot.registry import load_factory
+from ogrg_robot.registry import load_driver, parse_config
 
 FR3 = limits_for("fr3")
 STEP_A = np.array([0.25, -0.15, 0.2, 0.25, 0.2, -0.2, 0.3])
@@ -35,7 +36,7 @@ def sim():
 
 @pytest.fixture
 def arm(sim):
-    arm = FrankyArm.from_config({"host": sim.host, "model": "fr3", "speed_scale": 0.5, "realtime": "ignore"})
+    arm = FrankyArm.from_config(FrankyArmConfig(host=sim.host, model="fr3", speed_scale=0.5, realtime="ignore"))
     arm.connect()
     home = arm.joint_state().q
     yield arm
@@ -45,9 +46,26 @@ def arm(sim):
         arm.disconnect()
 
 
-def test_rig_file_driver_names_load_these_factories():
-    assert load_factory("arm", "franky") == FrankyArm.from_config
-    assert load_factory("gripper", "franka-hand") == FrankaHand.from_config
+def test_rig_file_driver_names_load_these_drivers():
+    assert load_driver("arm", "franky") is FrankyArm and FrankyArm.config_class is FrankyArmConfig
+    assert load_driver("gripper", "franka-hand") is FrankaHand and FrankaHand.config_class is FrankaHandConfig
+
+
+class MotionWatch:
+    """Sets ``moved`` once the arm's reported joints (read by the driver itself, e.g. in follow's polling loop)
+    are ``threshold`` rad from ``q0``: an event to wait on instead of a sleep."""
+
+    def __init__(self, arm: FrankyArm, q0: np.ndarray, threshold: float = 0.05) -> None:
+        self.q0, self.threshold = q0, threshold
+        self.moved = threading.Event()
+        self._read = arm.joint_state
+        arm.joint_state = self._joint_state  # type: ignore[method-assign]
+
+    def _joint_state(self) -> JointState:
+        state = self._read()
+        if np.abs(state.q - self.q0).max() >= self.threshold:
+            self.moved.set()
+        return state
 
 
 def test_chained_trajectory_reaches_each_target(arm):
@@ -66,8 +84,8 @@ def test_chained_trajectory_reaches_each_target(arm):
 def test_speed_scale_caps_the_joint_speed(sim):
     # A plan for full speed on an arm capped at 15%: its path shape differs a little from
     # the slower move franky makes, hence the wider path tolerance here.
-    arm = FrankyArm.from_config({"host": sim.host, "model": "fr3", "speed_scale": 0.15, "realtime": "ignore",
-                                 "max_path_deviation": 0.1})
+    arm = FrankyArm.from_config(FrankyArmConfig(host=sim.host, model="fr3", speed_scale=0.15, realtime="ignore",
+                                                max_path_deviation=0.1))
     arm.connect()
     try:
         q0 = arm.joint_state().q
@@ -180,8 +198,26 @@ def test_trajectory_from_a_stale_state_is_refused(arm):
         arm.follow(stale)
 
 
-def test_recover_on_a_healthy_arm(arm):
-    arm.recover()  # automatic error recovery with nothing to recover from succeeds
+def test_recover_on_a_healthy_arm_changes_nothing_and_the_arm_still_moves(arm):
+    _wait_until_still(arm)
+    q0 = arm.joint_state().q
+    arm.recover()  # automatic error recovery with nothing to recover from
+    assert np.abs(arm.joint_state().q - q0).max() < 1e-3  # it moved nothing
+    goal = q0 + 0.5 * STEP_B
+    result = arm.follow(plan_joint_move(q0, goal, FR3, speed_scale=0.5, label="after recovery"))
+    assert np.abs(result.states[-1].q - goal).max() <= arm.goal_tolerance  # it settled on the goal
+    assert np.abs(result.states[-1].q - q0).max() > 0.1
+
+
+def test_an_arm_that_does_not_recover_is_a_driver_error():
+    class Unrecovered:
+        def recover_from_errors(self) -> bool:
+            return False
+
+    arm = FrankyArm(host="127.0.0.1", model="fr3", realtime=False)
+    arm._robot = Unrecovered()
+    with pytest.raises(DriverError, match="the arm at 127.0.0.1 did not recover; check Desk"):
+        arm.recover()
 
 
 def test_stop_brings_a_moving_arm_to_rest(arm):
@@ -196,12 +232,10 @@ def test_stop_brings_a_moving_arm_to_rest(arm):
         except BaseException as exc:  # noqa: BLE001 - examined below
             failure.append(exc)
 
+    watch = MotionWatch(arm, q0)
     worker = threading.Thread(target=follow)
     worker.start()
-    deadline = time.monotonic() + 10.0
-    while np.abs(arm.joint_state().q - q0).max() < 0.05:  # under way
-        assert time.monotonic() < deadline
-        time.sleep(0.01)
+    assert watch.moved.wait(timeout=20.0), "the arm never got under way"
     arm.stop()  # as the loop does on Ctrl-C
     worker.join(timeout=20)
     assert not worker.is_alive()
@@ -214,17 +248,24 @@ def test_stop_brings_a_moving_arm_to_rest(arm):
 
 def test_server_gone_mid_motion_is_a_clear_driver_error():
     with FrankySim() as own:
-        arm = FrankyArm.from_config({"host": own.host, "model": "fr3", "speed_scale": 0.1, "realtime": "ignore"})
+        arm = FrankyArm.from_config(FrankyArmConfig(host=own.host, model="fr3", speed_scale=0.1, realtime="ignore"))
         arm.connect()
         q0 = arm.joint_state().q
         long_move = plan_joint_move(q0, q0 + 2 * STEP_A, FR3, speed_scale=0.1, label="lift")
-        killer = threading.Timer(0.5, own.kill)
+        watch = MotionWatch(arm, q0, threshold=0.01)
+
+        def kill_once_moving() -> None:
+            if watch.moved.wait(timeout=60.0):
+                own.kill()
+
+        killer = threading.Thread(target=kill_once_moving, daemon=True)
         killer.start()
         try:
             with pytest.raises(DriverError, match=rf"lost the connection to the arm at {own.host} while following 'lift'"):
                 arm.follow(long_move)
         finally:
-            killer.cancel()
+            watch.moved.set()  # lets the killer finish whatever happened
+            killer.join(timeout=15)
         arm.stop()  # the robot stops itself when the connection drops; stop() must not hang or raise
         with pytest.raises(DriverError, match="connection to the arm .* was lost"):
             arm.joint_state()
@@ -241,20 +282,21 @@ def test_nothing_at_the_address_is_a_clear_connect_error():
 @pytest.mark.parametrize(
     "section, message",
     [
-        ({"model": "fr3"}, "needs host"),
+        ({"model": "fr3"}, r"^\[arm\] needs host \(a string\)$"),
         ({"host": "10.0.0.2", "model": "ur5"}, "no joint limits for arm model 'ur5'"),
-        ({"host": "10.0.0.2", "speed": 0.3}, "unknown key"),
+        ({"host": "10.0.0.2", "speed": 0.3}, r"^\[arm\] has unknown key 'speed'; allowed: driver, host, model, speed_scale, "),
         ({"host": "10.0.0.2", "speed_scale": 1.5}, r"speed_scale must be in \(0, 1\]"),
-        ({"host": "10.0.0.2", "realtime": "maybe"}, "realtime must be"),
+        ({"host": "10.0.0.2", "speed_scale": "fast"}, r"^\[arm\] speed_scale must be a number, got 'fast'$"),
+        ({"host": "10.0.0.2", "realtime": "maybe"}, r'realtime must be one of "enforce", "ignore", got "maybe"'),
     ],
 )
 def test_bad_arm_sections_are_refused(section, message):
     with pytest.raises(OgrgError, match=message):
-        FrankyArm.from_config(section)
+        FrankyArm.from_config(parse_config(FrankyArmConfig, section, "[arm]", also_allowed=("driver",)))
 
 
 def test_franka_hand_opens_closes_and_tells_empty_from_holding(sim):
-    hand = FrankaHand.from_config({"host": sim.host, "speed": 0.1, "force": 20.0})
+    hand = FrankaHand.from_config(FrankaHandConfig(host=sim.host, speed=0.1, force=20.0))
     with hand:
         hand.open()
         assert not hand.is_closed

@@ -14,10 +14,10 @@ import threading
 import numpy as np
 import pytest
 
-from drivers.realsense import RealSenseCamera, SoftwareRealSense, save_frame_npz
+from drivers.realsense import RealSenseCamera, RealSenseConfig, SoftwareRealSense, save_frame_npz
 from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
-from ogrg_robot.registry import load_factory
+from ogrg_robot.registry import load_driver, parse_config
 
 COLOR = CameraIntrinsics(fx=80.0, fy=80.0, cx=48.0, cy=36.0, width=96, height=72)
 DEPTH = CameraIntrinsics(fx=70.0, fy=70.0, cx=40.0, cy=30.0, width=80, height=60)
@@ -65,7 +65,7 @@ def camera(software):
 
 
 def test_rig_file_driver_name_loads_the_camera():
-    assert load_factory("camera", "realsense") == RealSenseCamera.from_config
+    assert load_driver("camera", "realsense") is RealSenseCamera and RealSenseCamera.config_class is RealSenseConfig
 
 
 def test_intrinsics_and_depth_scale_come_from_the_device(camera):
@@ -153,7 +153,7 @@ def test_replaying_a_recorded_frame_from_the_rig_file(tmp_path):
     depth[10:14, 20:30] = np.nan
     recorded = RGBDFrame(rgb=rgb, depth=depth, intrinsics=COLOR, T_base_camera=np.eye(4), timestamp=0.0)
     path = save_frame_npz(recorded, tmp_path / "frame.npz")
-    cam = load_factory("camera", "realsense")({"software": str(path), "timeout_s": 1.0})
+    cam = RealSenseCamera.from_config(RealSenseConfig(software=str(path), timeout_s=1.0))
     cam.connect()
     try:
         frame = cam.capture()
@@ -166,7 +166,9 @@ def test_replaying_a_recorded_frame_from_the_rig_file(tmp_path):
 
 
 def test_bad_sections_are_refused(tmp_path):
-    with pytest.raises(OgrgError, match="unknown key"):
-        RealSenseCamera.from_config({"serial": "123", "exposure": 3})
+    with pytest.raises(OgrgError, match=r"\[camera\] has unknown key 'exposure'; allowed: driver, serial, width, "):
+        parse_config(RealSenseConfig, {"serial": "123", "exposure": 3}, "[camera]", ("driver",))
+    with pytest.raises(OgrgError, match=r"\[camera\] serial must be a string, got 123"):
+        parse_config(RealSenseConfig, {"serial": 123}, "[camera]", ("driver",))
     with pytest.raises(OgrgError, match="no such file"):
-        RealSenseCamera.from_config({"software": str(tmp_path / "missing.npz")})
+        RealSenseCamera.from_config(RealSenseConfig(software=str(tmp_path / "missing.npz")))

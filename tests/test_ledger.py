@@ -38,6 +38,18 @@ def test_a_trial_row_goes_from_running_to_done_with_its_outcome(tmp_path):
     assert ledger.get(trial_id)["status"] == "done"
 
 
+def test_a_trial_that_could_not_move_is_failed_not_done(tmp_path):
+    ledger = Ledger(tmp_path / "ledger.sqlite")
+    trial_id = ledger.start(rig="sim", method="ogrg", instruction="pick the red box")
+    ledger.finish(trial_id, status="failed", grounding_correct=True, failure_reason="no safe plan: unreachable")
+    row = ledger.get(trial_id)
+    assert row["status"] == "failed" and row["finished_at"] and row["failure_reason"].startswith("no safe plan")
+    assert [r["id"] for r in ledger.rows(status="failed")] == [trial_id] and ledger.rows(status="done") == []
+    assert not ledger.abort(trial_id, "too late")  # failed is finished: it stays failed
+    with pytest.raises(ValueError, match="status must be one of"):
+        ledger.finish(ledger.start(rig="sim"), status="crashed")
+
+
 def test_the_journal_is_wal(tmp_path):
     Ledger(tmp_path / "ledger.sqlite")
     with sqlite3.connect(tmp_path / "ledger.sqlite") as conn:
@@ -124,69 +136,89 @@ def test_a_row_left_running_by_a_dead_process_is_marked_aborted(tmp_path):
 
 
 CHILD = """
-import signal, sys, time
+import signal
 from pathlib import Path
-import numpy as np
-from ogrg_robot.hardware import CameraIntrinsics, JointState, RGBDFrame
+
+from ogrg_robot.grasp.geometric import GeometricGraspPredictor
+from ogrg_robot.grounders.oracle import OracleGrounder
+from ogrg_robot.loop import Services, run_trial
+from ogrg_robot.motion.kinematics import ArmKinematics
 from ogrg_robot.record import TrialRecorder
+from ogrg_robot.rig import sim_config
+from ogrg_robot.sim import scenes
+from ogrg_robot.sim.rig import open_sim_rig
 from trials.ledger import Ledger
 
 # A background job of a non-interactive shell starts with SIGINT ignored; a terminal's Ctrl-C
 # arrives as Python's default handler, which this restores.
 signal.signal(signal.SIGINT, signal.default_int_handler)
-ledger = Ledger({ledger!r})
-trial_id = ledger.start(rig="sim", method="test", instruction="pick the box")
-path = Path({out!r}) / (trial_id + ".rrd")
-ledger.update(trial_id, recording_path=str(path))
-recorder = TrialRecorder(path, trial_id, {{"rig": "sim"}})
-try:
-    recorder.log_instruction("pick the box", "attribute")
-    depth = np.full((24, 32), 0.8, np.float32)
-    frame = RGBDFrame(np.zeros((24, 32, 3), np.uint8), depth, CameraIntrinsics(30, 30, 16, 12, 32, 24), np.eye(4), 0.0)
-    recorder.log_frame(frame)
-    print(trial_id, flush=True)
-    q = np.zeros(7)
-    moving = False
-    while True:  # "moving": the arm streams joint states until interrupted
-        states = []
-        for k in range(10):
-            q = q + 0.001
-            states.append(JointState(q.copy(), np.zeros(7), time.monotonic()))
-            time.sleep(0.002)
-        recorder.log_joint_states(states, "approach")
-        if not moving:
-            print("moving", flush=True)
-            moving = True
-except KeyboardInterrupt:
-    ledger.abort(trial_id, "interrupted (SIGINT) during approach")
-    recorder.log_event("interrupted", level="ERROR")
-    recorder.close()
-    sys.exit(130)
+out = Path({out!r})
+
+
+class AnnouncingArm:
+    # The simulated arm; on 'descend' it says so and, once the motion is done, waits for the signal,
+    # so that the signal lands inside the trial's execute step however late it comes.
+    def __init__(self, arm):
+        self._arm = arm
+
+    def __getattr__(self, name):
+        return getattr(self._arm, name)
+
+    def follow(self, trajectory):
+        if trajectory.label != "descend":
+            return self._arm.follow(trajectory)
+        print("moving", flush=True)
+        result = self._arm.follow(trajectory)
+        signal.pause()
+        return result
+
+
+rig = open_sim_rig(sim_config(), scene=scenes.demo_scene())
+rig.arm = AnnouncingArm(rig.arm)
+services = Services(grounder=OracleGrounder(rig.truth), predictor=GeometricGraspPredictor(),
+                    kinematics=ArmKinematics(), ledger=Ledger(out / "ledger.sqlite"),
+                    recorder_factory=lambda trial_id, meta: TrialRecorder(out / (trial_id + ".rrd"), trial_id, meta))
+run_trial(rig, services, scenes.DEMO_INSTRUCTION)
 """
 
 
+def _rows(path: Path) -> list[sqlite3.Row]:
+    """The ledger's rows as SQLite holds them (not through Ledger)."""
+    with sqlite3.connect(path) as conn:
+        conn.row_factory = sqlite3.Row
+        return conn.execute("SELECT * FROM trials").fetchall()
+
+
 def test_sigint_in_the_middle_of_a_motion_leaves_an_aborted_row_and_a_valid_recording(tmp_path):
+    """A real trial in its own process gets a real SIGINT during 'descend' (an operator's Ctrl-C)."""
     from ogrg_robot import record as R
-    from ogrg_robot.replay import RecordingFile
+    from ogrg_robot.replay import RecordingFile, summarize
 
     script = tmp_path / "trial.py"
-    script.write_text(textwrap.dedent(CHILD.format(
-        ledger=str(tmp_path / "ledger.sqlite"), out=str(tmp_path))))
+    script.write_text(textwrap.dedent(CHILD.format(out=str(tmp_path))))
     child = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    trial_id = child.stdout.readline().strip()
-    assert trial_id, child.stderr.read()
-    assert Ledger(tmp_path / "ledger.sqlite").get(trial_id)["status"] == "running"
-    assert child.stdout.readline().strip() == "moving"
-    child.send_signal(signal.SIGINT)  # mid-motion
-    assert child.wait(timeout=60) == 130, child.stderr.read()
+    try:
+        assert child.stdout.readline().strip() == "moving", child.stderr.read()
+        (row,) = _rows(tmp_path / "ledger.sqlite")
+        assert row["status"] == "running" and row["finished_at"] is None  # the row exists before it ends
+        child.send_signal(signal.SIGINT)  # mid-motion
+        assert child.wait(timeout=120) == -signal.SIGINT, child.stderr.read()  # KeyboardInterrupt re-raised
+    finally:
+        if child.poll() is None:
+            child.kill()
 
-    row = Ledger(tmp_path / "ledger.sqlite").get(trial_id)
-    assert row["status"] == "aborted" and "SIGINT" in row["failure_reason"]
+    (row,) = _rows(tmp_path / "ledger.sqlite")
+    reason = "interrupted by the operator (Ctrl-C)"
+    assert row["status"] == "aborted" and row["failure_reason"] == reason and row["finished_at"]
+    assert row["instruction"] == "pass the mustard bottle below the sponge"
     recording = Path(row["recording_path"])
     result = subprocess.run([RERUN, "rrd", "verify", str(recording)], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stdout + result.stderr
     opened = RecordingFile(recording)
-    assert opened.complete and opened.recording_id == trial_id
+    assert opened.complete and opened.recording_id == row["id"]
     assert opened.has(R.RGB) and opened.has(R.INSTRUCTION) and opened.has(R.joint_entity(R.MEASURED_JOINTS, 0))
     events = [v.as_py()[0] for _, v in opened.column(R.EVENTS, "TextLog:text")]
-    assert "interrupted" in events
+    assert f"aborted: {reason}" in events
+    summary = summarize(recording)
+    assert summary.verdict["status"] == "aborted" and summary.verdict["failure_reason"] == reason
+    assert {"perceive", "ground", "grasp", "plan", "execute"} <= set(summary.phases)

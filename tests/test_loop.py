@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from ogrg_robot import language
-from ogrg_robot.errors import OgrgError
+from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.grasp.geometric import GeometricGraspPredictor
 from ogrg_robot.grounders.oracle import OracleGrounder
-from ogrg_robot.loop import Services, run_trial
+from ogrg_robot.loop import Services, TrialAborted, run_trial
 from ogrg_robot.motion.kinematics import ArmKinematics
 from ogrg_robot.record import TrialRecorder
 from ogrg_robot.replay import summarize
@@ -87,12 +87,16 @@ def test_dry_run_plans_but_does_not_move(demo_rig):
     assert demo_rig.truth.lifted() == []
 
 
-def test_a_grasp_outside_the_workspace_is_an_outcome_not_a_crash(demo_rig):
+def test_a_grasp_outside_the_workspace_is_an_outcome_not_a_crash(demo_rig, tmp_path):
     demo_rig.config.workspace = Workspace(lo=(0.25, -0.35, 0.0), hi=(0.40, 0.35, 0.7))  # excludes the bottles
-    outcome = run_trial(demo_rig, services_for(demo_rig), DEMO)
+    services = services_for(demo_rig, tmp_path)
+    outcome = run_trial(demo_rig, services, DEMO)
     assert outcome.status == "failed"
     assert "no safe plan" in outcome.failure_reason and "workspace" in outcome.failure_reason
     assert demo_rig.truth.lifted() == []
+    row = services.ledger.get(outcome.trial_id)  # the ledger says so too, with the reason and what was known
+    assert row["status"] == "failed" and row["failure_reason"] == outcome.failure_reason and row["finished_at"]
+    assert row["grounding_correct"] is True and row["grasp_success"] is None
 
 
 def test_empty_and_unknown_instructions_are_refused(demo_rig, tmp_path):
@@ -102,7 +106,7 @@ def test_empty_and_unknown_instructions_are_refused(demo_rig, tmp_path):
     with pytest.raises(OgrgError, match="giraffe"):
         run_trial(demo_rig, services, "pass the giraffe")
     (row,) = services.ledger.rows()
-    assert row["status"] == "done" and "giraffe" in row["failure_reason"]  # recorded, never lost
+    assert row["status"] == "failed" and "giraffe" in row["failure_reason"]  # recorded, never lost
 
 
 class _InterruptingArm:
@@ -118,6 +122,51 @@ class _InterruptingArm:
         if trajectory.label == "descend":
             os.kill(os.getpid(), signal.SIGINT)  # delivered while the physics steps the motion
         return self._arm.follow(trajectory)
+
+
+BLOCKED = "joint 4 lags its target by 0.041 rad during 'descend': the arm is blocked (collision)"
+
+
+class _BlockedArm(_InterruptingArm):
+    """The real simulated arm, blocked (a collision) during 'descend'."""
+
+    def follow(self, trajectory):
+        if trajectory.label == "descend":
+            self._arm.stop()
+            raise DriverError(BLOCKED)
+        return self._arm.follow(trajectory)
+
+
+def test_a_driver_fault_aborts_the_trial_and_the_outcome_travels_on_the_exception(demo_rig, tmp_path):
+    services = services_for(demo_rig, tmp_path)
+    demo_rig.arm = _BlockedArm(demo_rig.arm)
+    with pytest.raises(TrialAborted) as raised:
+        run_trial(demo_rig, services, DEMO)
+    fault = raised.value.__cause__
+    assert isinstance(fault, DriverError) and str(raised.value) == str(fault)  # the driver's own message
+    outcome = raised.value.outcome
+    assert outcome.status == "aborted" and outcome.grounding_correct is True and "execute" in outcome.phases
+    (row,) = services.ledger.rows()
+    assert row["status"] == "aborted" and row["failure_reason"] == f"driver error: {fault}"
+
+
+def test_evaluation_counts_a_blocked_arm_as_a_failed_attempt_with_its_grounding(monkeypatch):
+    from ogrg_robot.evaluate import eval_grasp
+    from ogrg_robot.sim.arm import SimArm
+
+    follow = SimArm.follow
+
+    def blocked_on_descend(arm, trajectory):
+        if trajectory.label == "descend":
+            arm.stop()
+            raise DriverError(BLOCKED)
+        return follow(arm, trajectory)
+
+    monkeypatch.setattr(SimArm, "follow", blocked_on_descend)
+    report = eval_grasp(services_for, protocol="mixed", cases=1, seed=1000, progress=False)
+    (result,) = report.results
+    assert result.grounding_correct is True and result.grasp_success is False
+    assert result.failure_reason == BLOCKED  # the driver's message, as for any blocked attempt
 
 
 def test_sigint_mid_motion_marks_the_trial_aborted_and_keeps_the_recording(demo_rig, tmp_path):

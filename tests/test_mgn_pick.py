@@ -12,7 +12,8 @@ from torch import nn
 from ogrg_robot.grasp.geometric import neighbour_cloud
 from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
 from ogrg_robot.model.config import preset_config
-from ogrg_robot.model.inference import INTERIOR_M, INTERIOR_SHARE, MGNGraspPredictor, mask_interior, ranked_grasps
+from ogrg_robot.model.inference_config import InferenceConfig
+from ogrg_robot.model.mgn_grasp import INTERIOR_M, INTERIOR_SHARE, MGNGraspPredictor, mask_interior, ranked_grasps
 from ogrg_robot.model.preprocess import Letterbox
 from ogrg_robot.perception import Grounding
 
@@ -24,6 +25,7 @@ INTR = CameraIntrinsics(FX, FX, 160.0, 120.0, 320, 240)
 # Looking straight down from 0.7 m over (0.55, 0): image right = base -y, image down = base -x.
 T_BASE_CAMERA = np.array([[0.0, -1.0, 0.0, 0.55], [-1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, TABLE_Z], [0, 0, 0, 1.0]])
 CONFIG = preset_config("tiny")
+ARGMAX = InferenceConfig(mgn_pick="argmax")
 
 
 def block_frame(neighbour: bool) -> tuple[RGBDFrame, np.ndarray]:
@@ -64,7 +66,7 @@ class Peaks(nn.Module):
 def test_a_grasp_whose_fingers_would_land_on_a_neighbour_gives_way_to_the_next_best_free_one():
     frame, mask = block_frame(neighbour=True)
     model = Peaks({(160, 120, 0): 0.9, (160, 120, 3): 0.6})  # best: closing along x, into the box
-    best = MGNGraspPredictor(model, CONFIG, pick="argmax").predict(frame, Grounding(mask=mask))
+    best = MGNGraspPredictor(model, CONFIG, inference=ARGMAX).predict(frame, Grounding(mask=mask))
     assert best.angle == 0.0
     checked = MGNGraspPredictor(model, CONFIG).predict(frame, Grounding(mask=mask))
     assert checked.angle == pytest.approx(math.radians(90)) and abs(checked.u - 160) <= 2
@@ -76,7 +78,7 @@ def test_a_grasp_whose_fingers_would_land_on_a_neighbour_gives_way_to_the_next_b
 def test_a_grasp_on_the_mask_edge_gives_way_to_one_inside():
     frame, mask = block_frame(neighbour=False)
     model = Peaks({(141, 120, 2): 0.9, (160, 118, 2): 0.5})  # best on the block's left edge
-    edge = MGNGraspPredictor(model, CONFIG, pick="argmax").predict(frame, Grounding(mask=mask))
+    edge = MGNGraspPredictor(model, CONFIG, inference=ARGMAX).predict(frame, Grounding(mask=mask))
     assert edge.u < 145
     inside = MGNGraspPredictor(model, CONFIG).predict(frame, Grounding(mask=mask))
     assert abs(inside.u - 160) <= 2 and abs(inside.v - 118) <= 2 and inside.angle == pytest.approx(math.radians(60))

@@ -11,21 +11,18 @@ from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
 from ogrg_robot.model.backbones import load_tokenizer
 from ogrg_robot.model.checkpoint import save_checkpoint
 from ogrg_robot.model.config import preset_config
-from ogrg_robot.model.inference import (
-    MGNGraspPredictor,
-    OGRGGrounder,
-    likeliest_region,
-    load_grounder,
-    load_predictor,
-    upside_down_instruction,
-)
+from ogrg_robot.model.inference import OGRGGrounder, likeliest_region, load_grounder
+from ogrg_robot.model.inference_config import InferenceConfig
 from ogrg_robot.model.mgn import build_mgn
+from ogrg_robot.model.mgn_grasp import MGNGraspPredictor, load_predictor
 from ogrg_robot.model.ogrg import build_ogrg
 from ogrg_robot.model.preprocess import Letterbox
+from ogrg_robot.model.views import FlipViewsGrounder, mirrored_instruction, upside_down_instruction, with_views
 from ogrg_robot.perception import Grounding
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 H, W = 120, 160
+ARGMAX = InferenceConfig(mgn_pick="argmax")
 
 
 def _frame(hole_at=None):
@@ -113,7 +110,7 @@ def test_argmax_pick_takes_the_best_grasp_in_the_mask_with_the_documented_angle(
     config = preset_config("tiny")
     box = Letterbox.fit(H, W, config.mgn.image_size)
     u_in, v_in = box.to_input(70, 50)
-    predictor = MGNGraspPredictor(PeakAt(round(u_in), round(v_in), k=4), config, pick="argmax")
+    predictor = MGNGraspPredictor(PeakAt(round(u_in), round(v_in), k=4), config, inference=ARGMAX)
     mask = np.zeros((H, W), bool)
     mask[30:70, 40:100] = True
     grasp = predictor.predict(_frame(), Grounding(mask=mask))
@@ -123,7 +120,7 @@ def test_argmax_pick_takes_the_best_grasp_in_the_mask_with_the_documented_angle(
     assert grasp.depth == pytest.approx(0.72)
     assert grasp.maps["affordance"].shape == (6, H, W)
     # A peak outside the mask is not taken.
-    outside = MGNGraspPredictor(PeakAt(*map(round, box.to_input(130, 100)), k=1), config, pick="argmax")
+    outside = MGNGraspPredictor(PeakAt(*map(round, box.to_input(130, 100)), k=1), config, inference=ARGMAX)
     grasp = outside.predict(_frame(), Grounding(mask=mask))
     assert mask[int(grasp.v), int(grasp.u)]
     assert predictor.predict(_frame(), Grounding(mask=np.zeros((H, W), bool))) is None
@@ -132,7 +129,7 @@ def test_argmax_pick_takes_the_best_grasp_in_the_mask_with_the_documented_angle(
 def test_missing_depth_at_the_grasp_falls_back_to_valid_depths_nearby():
     config = preset_config("tiny")
     box = Letterbox.fit(H, W, config.mgn.image_size)
-    predictor = MGNGraspPredictor(PeakAt(*map(round, box.to_input(70, 50)), k=0), config, pick="argmax")
+    predictor = MGNGraspPredictor(PeakAt(*map(round, box.to_input(70, 50)), k=0), config, inference=ARGMAX)
     mask = np.zeros((H, W), bool)
     mask[30:70, 40:100] = True
     grasp = predictor.predict(_frame(hole_at=(70, 50)), Grounding(mask=mask))
@@ -155,8 +152,6 @@ def test_checkpoint_loads_into_working_adapters(tmp_path):
 
 
 def test_mirrored_instruction_swaps_only_the_words_left_and_right():
-    from ogrg_robot.model.inference import mirrored_instruction
-
     assert mirrored_instruction("the bright cup left of the sponge") == "the bright cup right of the sponge"
     assert mirrored_instruction("pass the leftmost apple") == "pass the rightmost apple"
     assert mirrored_instruction("the X to the upper right of the Y") == "the X to the upper left of the Y"
@@ -184,10 +179,10 @@ def test_mirror_averaging_grounds_the_mirrored_pass_with_the_mirrored_words():
     """Both passes must agree on "the left one": wrong text or a missing flip back would average to 0.5 everywhere."""
     config = preset_config("tiny", "rga", image_size=64)
     tokenizer = load_tokenizer(config.text)
-    grounder = OGRGGrounder(SideFromText(tokenizer), tokenizer, config)
-    assert grounder.views == "flips"  # for RGA; none for RGS, whose grasp maps come from the first view only
-    rgs = preset_config("tiny", "rgs", image_size=64)
-    assert OGRGGrounder(RedIsTheTarget("rgs"), tokenizer, rgs).views == "none"
+    grounder = with_views(OGRGGrounder(SideFromText(tokenizer), tokenizer, config))
+    assert isinstance(grounder, FlipViewsGrounder) and grounder.views == ("", "h", "v", "hv")  # RGA's default
+    rgs = preset_config("tiny", "rgs", image_size=64)  # none for RGS, whose grasp maps come from the first view
+    assert isinstance(with_views(OGRGGrounder(RedIsTheTarget("rgs"), tokenizer, rgs)), OGRGGrounder)
     g = grounder.ground(_frame(), "the left one")
     np.testing.assert_allclose(g.score[:, : W // 2 - 2], 1.0, atol=1e-3)
     np.testing.assert_allclose(g.score[:, W // 2 + 2 :], 0.0, atol=1e-3)
@@ -224,13 +219,14 @@ def test_flipped_views_are_grounded_with_the_flipped_words_and_flipped_back():
     """All four views must agree on "the top left one": a wrong swap or flip would leave 0.75 or less there."""
     config = preset_config("tiny", "rga", image_size=64)
     tokenizer = load_tokenizer(config.text)
-    grounder = OGRGGrounder(QuadrantFromText(tokenizer), tokenizer, config)
-    assert grounder.views == "flips"
+    plain = OGRGGrounder(QuadrantFromText(tokenizer), tokenizer, config)
+    grounder = with_views(plain)
+    assert isinstance(grounder, FlipViewsGrounder) and grounder.grounder is plain
     g = grounder.ground(_frame(), "the top left one")
     np.testing.assert_allclose(g.score[: H // 2 - 2, : W // 2 - 2], 1.0, atol=1e-3)
     assert g.score[H // 2 + 2 :].max() < 1e-3 and g.score[:, W // 2 + 2 :].max() < 1e-3
-    grounder.views = "none"  # one view: the same answer, from the frame alone
-    assert grounder.ground(_frame(), "the bottom right one").score[H // 2 + 2 :, W // 2 + 2 :].min() > 0.999
+    # One view: the same answer, from the frame alone.
+    assert plain.ground(_frame(), "the bottom right one").score[H // 2 + 2 :, W // 2 + 2 :].min() > 0.999
 
 
 class ColourFromText(nn.Module):
@@ -279,8 +275,8 @@ def test_geometric_relations_pick_the_candidate_the_relation_names():
     config = preset_config("tiny", "rga", image_size=64)
     tokenizer = load_tokenizer(config.text)
     model = ColourFromText(tokenizer)
-    grounder = OGRGGrounder(model, tokenizer, config)
-    assert grounder.relations == "geometric"
+    grounder = with_views(OGRGGrounder(model, tokenizer, config))
+    assert grounder.grounder.relations == "geometric"  # RGA's default
     cups = {"above": (H // 2 - 30, W // 2), "below": (H // 2 + 30, W // 2 + 8), "left": (H // 2 - 4, W // 2 - 40)}
     frame = _top_down_frame(cups.values())
     for words, direction in (("below", "below"), ("above", "above"), ("to the left of", "left"),
@@ -305,7 +301,7 @@ def test_without_the_reference_or_for_other_kinds_the_network_grounds_the_whole_
     config = preset_config("tiny", "rga", image_size=64)
     tokenizer = load_tokenizer(config.text)
     model = ColourFromText(tokenizer)
-    grounder = OGRGGrounder(model, tokenizer, config)
+    grounder = with_views(OGRGGrounder(model, tokenizer, config))
     frame = _top_down_frame([(H // 2 - 30, W // 2)])
     for text in ("the red cup below the blue sponge",  # no blue sponge is seen: nothing to relate to
                  "the red cup at the top of the workspace",  # Abs: the network's
@@ -314,7 +310,8 @@ def test_without_the_reference_or_for_other_kinds_the_network_grounds_the_whole_
         g = grounder.ground(frame, text)
         assert g.mask[H // 2 - 30, W // 2] and not g.mask[H // 2, W // 2]
         assert model.texts_seen == 4 * (1 + 2 * text.endswith("sponge"))  # a relation step that failed, then the network
-    grounder.relations = "network"  # the paper's: the whole instruction, once
-    model.texts_seen = 0
+    network = InferenceConfig(relations="network")
+    grounder = with_views(OGRGGrounder(model, tokenizer, config, inference=network))
+    model.texts_seen = 0  # the paper's: the whole instruction, once
     g = grounder.ground(frame, "the red cup below the green sponge")
     assert model.texts_seen == 4 and g.mask.any()

@@ -8,7 +8,7 @@ from ogrg_robot.model.info import measure, model_info
 
 
 def _millions(table: str, row: str) -> float:
-    match = re.search(rf"^{row}\s+[\d,]+\s+([\d.]+)M", table, re.M)
+    match = re.search(rf"^{row}\s+[\d,]+\s+([\d.]+)M", table, re.MULTILINE)
     assert match, f"no '{row}' row in:\n{table}"
     return float(match.group(1))
 
@@ -23,11 +23,26 @@ def test_paper_preset_is_about_240m_parameters(task):
     assert 85 < _millions(table, "visual") < 90 and 105 < _millions(table, "language") < 112
 
 
-def test_parts_add_up_and_macs_are_counted():
+@pytest.mark.parametrize("preset", ["tiny", "tiny-db", "paper"])
+def test_the_parts_count_every_parameter_of_the_built_models_once(preset):
+    """Counted independently, over the whole models' parameters: a part left out or counted twice shows."""
+    import torch
+
+    from ogrg_robot.model.mgn import MGN
+    from ogrg_robot.model.ogrg import OGRG
+
+    info = measure(preset)
+    with torch.device("meta"):
+        ogrg = OGRG(info.config, load_pretrained=False)
+        mgn = MGN(info.config.mgn, load_pretrained=False)
+    assert info.ogrg_params == sum(p.numel() for p in ogrg.parameters())
+    assert info.params["mgn"] == sum(p.numel() for p in mgn.parameters())
+
+
+def test_parts_and_macs_are_counted():
     info = measure("tiny")
     assert set(info.params) == {"visual", "language", "depth", "aligners", "head", "mgn"}
     assert all(n > 0 for n in info.params.values())
-    assert info.total_params == sum(info.params.values())
     assert 22e6 < info.params["language"] < 23e6  # all-MiniLM-L6-v2 without its pooler
     assert info.macs["ogrg"] > 1e8 and info.macs["mgn"] > 1e7
     nodepth = measure("tiny-nodepth")

@@ -27,7 +27,7 @@ def fixture_root(tmp_path_factory):
 
 def test_fixture_is_in_the_published_layout_and_says_it_is_simulated(fixture_root):
     root, summary = fixture_root
-    assert summary.renderer == "sim"  # pybullet is installed, so the real simulated rig rendered it
+    assert summary.renderer == "sim"  # the simulated rig rendered it
     for split in ("train", "val", "test"):
         data = json.loads((root / "refer" / "multiple" / f"{split}_expressions.json").read_text())["data"]
         for e in data:
@@ -96,3 +96,9 @@ def test_letterbox_images_round_trip(fixture_root):
     vs, us = np.nonzero(back)
     vs0, us0 = np.nonzero(s.mask)
     assert abs(us.mean() - us0.mean()) < 0.5 and abs(vs.mean() - vs0.mean()) < 0.5  # no drift
+
+
+def test_the_fixture_renders_with_the_simulated_rig_only(tmp_path):
+    with pytest.raises(OgrgError, match="renders with the simulated rig; use auto or sim") as refused:
+        write_fixture(tmp_path, scenes=1, renderer="procedural")
+    assert "\n" not in str(refused.value) and not any(tmp_path.iterdir())

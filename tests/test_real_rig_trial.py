@@ -14,7 +14,6 @@ The outcome is labelled on the command line (--grounded / --grasped), as an oper
 from __future__ import annotations
 
 import threading
-import time
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -25,7 +24,7 @@ from typer.testing import CliRunner
 
 from calibration.board import BoardSpec
 from calibration.file import Calibration, Residuals, save_calibration
-from drivers.franka import FrankyArm
+from drivers.franka import FrankyArm, FrankyArmConfig
 from drivers.realsense import save_frame_npz
 from ogrg_robot.perception import Grounding
 from ogrg_robot.rig import PANDA_HOME_Q, load_config, open_rig, sim_config
@@ -111,7 +110,7 @@ def _trial_runner(folder: Path, recorded: dict, arm_host: str, modbus: ModbusSer
 def trial(tmp_path, recorded, sim, modbus, monkeypatch):
     """Run `ogrg trial` on the loopback rig; returns (run, arm to read the simulator with, data_dir, config)."""
     run, data_dir, config = _trial_runner(tmp_path, recorded, sim.host, modbus, monkeypatch)
-    arm = FrankyArm.from_config({"host": sim.host, "model": "fr3", "realtime": "ignore"})
+    arm = FrankyArm.from_config(FrankyArmConfig(host=sim.host, model="fr3", realtime="ignore"))
     yield run, arm, data_dir, config
     arm.disconnect()
 
@@ -155,23 +154,51 @@ def test_trial_with_motion_runs_the_pick_and_records_the_operators_labels(trial,
     assert row["recording_path"] and Path(row["recording_path"]).is_file()
 
 
+def _watch_the_lift(monkeypatch) -> threading.Event:
+    """An event set once the arm, following the plan's 'lift', reports a joint 0.01 rad from where the lift began
+    (the driver's own joint readings, which its follow loop polls)."""
+    lifting = threading.Event()
+    lift_start: list[np.ndarray] = []
+    follow, joint_state = FrankyArm.follow, FrankyArm.joint_state
+
+    def watched_follow(self, trajectory):
+        if trajectory.label == "lift":
+            lift_start.append(np.asarray(trajectory.q[0], dtype=float))
+        return follow(self, trajectory)
+
+    def watched_joint_state(self):
+        state = joint_state(self)
+        if lift_start and np.abs(state.q - lift_start[0]).max() > 0.01:
+            lifting.set()
+        return state
+
+    monkeypatch.setattr(FrankyArm, "follow", watched_follow)
+    monkeypatch.setattr(FrankyArm, "joint_state", watched_joint_state)
+    return lifting
+
+
 def test_arm_controller_gone_mid_pick_aborts_the_trial_and_keeps_the_grip(tmp_path, recorded, modbus, monkeypatch):
     from ogrg_robot.errors import DriverError
 
+    lifting = _watch_the_lift(monkeypatch)
+    finished = threading.Event()
     with FrankySim() as own:
         run, data_dir, _ = _trial_runner(tmp_path, recorded, own.host, modbus, monkeypatch)
 
         def kill_during_the_lift() -> None:
-            deadline = time.monotonic() + 120
-            while (VALVE_COIL, True) not in modbus.coil_writes and time.monotonic() < deadline:
-                time.sleep(0.01)
-            time.sleep(0.2)  # the lift has begun: the gripper closed 0.1 s (its settle time) ago
-            own.kill()
+            while not finished.is_set():
+                if lifting.wait(timeout=0.05):
+                    own.kill()
+                    return
 
         killer = threading.Thread(target=kill_during_the_lift, daemon=True)
         killer.start()
-        result = run("--yes")
-        killer.join(timeout=130)
+        try:
+            result = run("--yes")
+        finally:
+            finished.set()
+            killer.join(timeout=10)
+    assert lifting.is_set(), result.output
     assert isinstance(result.exception, DriverError), result.output
     assert "lost the connection to the arm" in str(result.exception)
     (row,) = _ledger_rows(data_dir)

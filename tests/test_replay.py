@@ -12,6 +12,7 @@ import pytest
 
 from ogrg_robot import record as R
 from ogrg_robot import replay
+from ogrg_robot.cli.replay import find_recording
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.grasp.pose import grasp_pose_in_base
 from ogrg_robot.hardware import CameraIntrinsics, JointState, RGBDFrame
@@ -183,12 +184,12 @@ def test_trial_id_resolves_through_the_ledger(tmp_path):
     path = tmp_path / "recordings" / f"{trial_id}.rrd"
     record_trial(path, trial_id, "pick the red box", ColourGrounder(), CentroidGrasp())
     ledger.finish(trial_id, recording_path=str(path))
-    assert replay.resolve_recording(trial_id, data_dir=tmp_path) == path
-    assert replay.resolve_recording(str(path)) == path
+    assert find_recording(trial_id, tmp_path) == path
+    assert find_recording(str(path), tmp_path) == path
     with pytest.raises(OgrgError, match="no trial 'nope'"):
-        replay.resolve_recording("nope", data_dir=tmp_path)
+        find_recording("nope", tmp_path)
     with pytest.raises(OgrgError, match="does not exist"):
-        replay.resolve_recording(str(tmp_path / "missing.rrd"))
+        find_recording(str(tmp_path / "missing.rrd"), tmp_path)
 
 
 def test_open_viewer_runs_the_rerun_binary_on_the_file(tmp_path, monkeypatch):
@@ -246,11 +247,33 @@ def test_replay_command_prints_summaries_and_comparisons(tmp_path):
     record_trial(path, trial_id, "pick the red box", ColourGrounder(), CentroidGrasp())
     ledger.finish(trial_id, recording_path=str(path))
     lines: list[str] = []
-    assert replay.run_replay_command([trial_id], headless=True, data_dir=tmp_path, echo=lines.append) == 0
+    assert replay.run_replay_command([find_recording(trial_id, tmp_path)], headless=True, echo=lines.append) == 0
     assert f"trial {trial_id}" in lines[0] and "phases: perceive" in lines[0]
     lines.clear()
-    code = replay.run_replay_command([str(path)], data_dir=tmp_path, grounder=ColourGrounder("blue"),
-                                     predictor=CentroidGrasp(), echo=lines.append)
+    code = replay.run_replay_command([path], grounder=ColourGrounder("blue"), predictor=CentroidGrasp(),
+                                     echo=lines.append)
     assert code == 0 and "1/1 targets and 1/1 grasps changed" in lines[0]
-    with pytest.raises(OgrgError, match="both a grounder and a grasp predictor"):
-        replay.run_replay_command([str(path)], grounder=ColourGrounder(), echo=lines.append)
+    # Without a grasp predictor the grasp comes from the grounder's RGS maps, as in the loop; this one has none.
+    with pytest.raises(OgrgError, match="no RGS grasp maps"):
+        replay.run_replay_command([path], grounder=ColourGrounder(), echo=lines.append)
+
+
+class MapsGrounder(ColourGrounder):
+    """The colour mask with RGS maps whose quality peaks at the mask's centre, closing at 30 degrees."""
+
+    def ground(self, frame: RGBDFrame, instruction: str) -> Grounding:
+        grounding = super().ground(frame, instruction)
+        vs, us = np.nonzero(grounding.mask)
+        yy, xx = np.mgrid[: frame.depth.shape[0], : frame.depth.shape[1]]
+        quality = np.exp(-((xx - us.mean()) ** 2 + (yy - vs.mean()) ** 2) / 8.0).astype(np.float32)
+        grounding.maps = {"quality": quality, "angle": np.full_like(quality, np.radians(30)),
+                          "width_px": np.full_like(quality, 10.0)}
+        return grounding
+
+
+def test_a_rerun_without_a_grasp_predictor_takes_the_grasp_from_the_rgs_maps(tmp_path):
+    path = tmp_path / "t.rrd"
+    record_trial(path, "t", "pick the red box", ColourGrounder(), CentroidGrasp())
+    (row,) = replay.compare_with([path], MapsGrounder(), None)
+    assert row["predictor"] == "rgs-maps" and not row["target_changed"]
+    assert row["grasp_distance_px"] < 1.5 and row["grasp_angle_change_deg"] == pytest.approx(30.0, abs=1e-3)

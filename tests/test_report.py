@@ -171,3 +171,24 @@ def test_cli_report_label_and_list(tmp_path):
 
     result = runner.invoke(app, ["list", "-n", "3", *data])
     assert result.exit_code == 0 and len(result.output.strip().splitlines()) == 4  # header + 3
+
+
+def test_a_failed_trial_counts_as_a_finished_one_and_the_list_shows_it(tmp_path):
+    """A trial that could not move (status failed) counts in n and in its labelled rates, as a done one does."""
+    ledger = Ledger(tmp_path / "ledger.sqlite")
+    add(ledger, "ogrg", "s0", grounded=True, grasped=True)
+    add(ledger, "ogrg", "s1", grounded=True, grasped=False)
+    failed = ledger.start(rig="lab", method="ogrg", instruction="pick the thing in s2", scene_id="s2")
+    ledger.finish(failed, status="failed", grounding_correct=False, failure_reason="no safe plan: unreachable")
+    add(ledger, "ogrg", "s3", None, None, status="aborted")
+    (ogrg,) = report.group_rates(ledger.rows())
+    assert (ogrg.trials, ogrg.aborted) == (3, 1)
+    assert ogrg.grounding == report.Rate(2, 3) and ogrg.grasp == report.Rate(1, 2)  # unlabelled grasp: not counted
+    assert "not counted: 1 aborted" in report.format_table([ogrg])
+    ledger.label(failed, grounded=None, grasped=False)  # an operator's label counts, as for any finished trial
+    assert report.group_rates(ledger.rows())[0].grasp == report.Rate(1, 3)
+
+    result = CliRunner().invoke(app, ["list", "--status", "failed", "--data-dir", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    (line,) = result.output.strip().splitlines()[1:]
+    assert line.startswith(failed) and "  failed  " in line and "(no safe plan: unreachable)" in line

@@ -29,7 +29,7 @@ from ogrg_robot.train.rgs import (
     rgs_table,
     train_rgs,
 )
-from ogrg_robot.train.rgs_cli import rgs_eval_command, rgs_fixture_command
+from ogrg_robot.cli.rgs import rgs_eval_command, rgs_fixture_command
 
 torch.set_num_threads(1)
 
@@ -49,7 +49,7 @@ def toy_config():
 
 
 def make_fixture(root: Path) -> Path:
-    assert rgs_fixture_command(root, scenes=3, seed=5, renderer="procedural") == 0  # the CLI's writer
+    assert rgs_fixture_command(root, scenes=3, seed=5, grasp_labels="geometric") == 0  # the CLI's writer
     return root
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime, timedelta, timezone
+from functools import partial
 
 import numpy as np
 import pytest
@@ -10,17 +11,21 @@ from loopback_peers import free_port
 from typer.testing import CliRunner
 
 from calibration.board import BoardSpec
-from calibration.file import Calibration, Residuals, save_calibration
+from calibration.file import Calibration, Residuals, calibrated_pose, save_calibration
 from drivers.realsense import save_frame_npz
+from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
-from ogrg_robot.rig import load_config, sim_config
-from ogrg_robot.rig_check import check_rig, format_report
+from ogrg_robot.rig import RigConfig, load_config, sim_config
+from ogrg_robot.rig_check import CheckResult, check_rig, format_report
 
 K = CameraIntrinsics(fx=80.0, fy=80.0, cx=48.0, cy=36.0, width=96, height=72)
 T_BASE_CAMERA = np.array([[0.0, -1.0, 0.0, 0.5], [-1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.9], [0, 0, 0, 1.0]])
 FR3_HOME = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785)
 
 
+def check(config: RigConfig) -> list[CheckResult]:
+    """The check as `ogrg rig check` runs it: with the calibration the rig's trials would use."""
+    return check_rig(config, calibration=partial(calibrated_pose, config))
 
 
 def _frame_file(tmp_path) -> str:
@@ -63,14 +68,14 @@ def test_a_working_rig_reads_every_device_and_moves_nothing(tmp_path, sim, modbu
     modbus.set_input(1, True)  # ... on something
     config = load_config(_rig_file(tmp_path, arm_host=sim.host, modbus_port=modbus.port,
                                    camera=_frame_file(tmp_path), calibration=_calibration_file(tmp_path)))
-    results = check_rig(config)
+    results = check(config)
     by_name = {r.name: r for r in results}
     assert [r.name for r in results] == ["safety", "arm", "gripper", "camera", "calibration"]
     assert all(r.ok and not r.warning for r in results), format_report(results, config)
     assert by_name["arm"].detail.startswith("franky: fr3 at q = [")
     assert "closed" in by_name["gripper"].detail and "holding something" in by_name["gripper"].detail
     assert "96x72" in by_name["camera"].detail and "93% of pixels with depth (median 0.90 m)" in by_name["camera"].detail
-    assert "calibration of rig 'loopback-fr3' from 15 samples" in by_name["calibration"].detail
+    assert by_name["calibration"].detail == f"camera pose from {tmp_path / 'calibration.toml'}, made at 96x72"
     assert modbus.coil(2) is True  # a check never switches the valve
     report = format_report(results, config)
     assert report.splitlines()[0].startswith("rig 'loopback-fr3'")
@@ -80,7 +85,7 @@ def test_a_working_rig_reads_every_device_and_moves_nothing(tmp_path, sim, modbu
 def test_unreachable_devices_fail_each_with_a_fix(tmp_path):
     config = load_config(_rig_file(tmp_path, arm_host="127.250.250.250", modbus_port=free_port(),
                                    camera=str(tmp_path / "missing.npz"), calibration=None))
-    results = check_rig(config)
+    results = check(config)
     by_name = {r.name: r for r in results}
     for name in ("arm", "gripper", "camera", "calibration"):
         assert not by_name[name].ok and by_name[name].fix, name
@@ -95,18 +100,31 @@ def test_unreachable_devices_fail_each_with_a_fix(tmp_path):
     assert report.splitlines()[-1].startswith("1 of 5 checks passed; fix arm, gripper, camera, calibration")
 
 
-def test_an_unknown_driver_names_the_installed_ones(tmp_path, modbus):
-    config = load_config(_rig_file(tmp_path, arm_host="127.0.0.1", arm_driver="kuka", modbus_port=modbus.port,
-                                   camera=_frame_file(tmp_path), calibration=_calibration_file(tmp_path)))
-    arm = {r.name: r for r in check_rig(config)}["arm"]
-    assert not arm.ok and "no arm driver named 'kuka' (installed: franky)" in arm.detail
+def test_an_unknown_driver_names_the_installed_ones(tmp_path):
+    path = _rig_file(tmp_path, arm_host="127.0.0.1", arm_driver="kuka", modbus_port=free_port(),
+                     camera=_frame_file(tmp_path), calibration=None)
+    with pytest.raises(OgrgError, match=r"^no arm driver named 'kuka' \(installed: franky\); check the rig file's "):
+        load_config(path)
+
+
+def test_a_section_the_driver_cannot_build_fails_its_check(tmp_path):
+    path = _rig_file(tmp_path, arm_host="127.0.0.1", modbus_port=free_port(), camera=_frame_file(tmp_path),
+                     calibration=None)
+    with open(path) as f:
+        text = f.read()
+    with open(path, "w") as f:
+        f.write(text.replace("coil = 2", "coil = 2\nregister = 3"))  # a valve has one address, not two
+    config = load_config(path)
+    gripper = {r.name: r for r in check(config)}["gripper"]
+    assert not gripper.ok and "exactly one of coil = N or register = N" in gripper.detail
+    assert gripper.fix == f"fix [gripper] in {path}"
 
 
 def test_a_home_pose_outside_the_arm_models_limits_fails(tmp_path, sim, modbus):
     panda_only_home = (0.0, -0.3, 0.0, -2.2, 0.0, 0.3, 0.785)  # joint 6 at 0.3 rad: fine on a Panda, not an FR3
     config = load_config(_rig_file(tmp_path, arm_host=sim.host, modbus_port=modbus.port, camera=_frame_file(tmp_path),
                                    calibration=_calibration_file(tmp_path), home_q=panda_only_home))
-    arm = {r.name: r for r in check_rig(config)}["arm"]
+    arm = {r.name: r for r in check(config)}["arm"]
     assert not arm.ok and "home_q joint 6 (0.300 rad) is outside the fr3 limits" in arm.detail
     assert "set home_q" in arm.fix
 
@@ -114,15 +132,20 @@ def test_a_home_pose_outside_the_arm_models_limits_fails(tmp_path, sim, modbus):
 def test_a_calibration_for_another_rig_is_a_warning(tmp_path, sim, modbus):
     config = load_config(_rig_file(tmp_path, arm_host=sim.host, modbus_port=modbus.port, camera=_frame_file(tmp_path),
                                    calibration=_calibration_file(tmp_path, rig="other-rig", age_days=40)))
-    cal = {r.name: r for r in check_rig(config)}["calibration"]
+    cal = {r.name: r for r in check(config)}["calibration"]
     assert cal.ok and cal.status == "warn"
     assert "40 days old" in cal.warning and "made for rig 'other-rig'" in cal.warning
 
 
 def test_the_simulated_rig_checks_out():
-    results = check_rig(sim_config())
-    assert all(r.ok for r in results), format_report(results)
-    assert {r.name for r in results} == {"safety", "arm", "gripper", "camera", "calibration"}
+    results = check(sim_config())
+    assert all(r.ok and not r.warning for r in results), format_report(results)
+    assert [r.name for r in results] == ["safety", "arm", "gripper", "camera", "calibration"]
+
+
+def test_without_a_calibration_source_the_calibration_is_not_checked():
+    cal = check_rig(sim_config())[-1]
+    assert (cal.name, cal.ok, cal.detail) == ("calibration", True, "not checked") and cal.warning
 
 
 def test_cli_exit_code_says_whether_the_rig_is_ready(tmp_path, sim, modbus):

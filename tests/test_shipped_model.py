@@ -5,9 +5,8 @@ from __future__ import annotations
 import pytest
 
 from ogrg_robot import services
-from ogrg_robot.loop import Services, run_trial
+from ogrg_robot.loop import run_trial
 from ogrg_robot.model.checkpoint import read_checkpoint
-from ogrg_robot.motion.kinematics import ArmKinematics
 from ogrg_robot.rig import open_rig, sim_config
 from ogrg_robot.sim import scenes
 
@@ -25,9 +24,7 @@ def test_shipped_checkpoints_are_small_and_describe_their_model():
 def test_rgs_trial_takes_its_grasp_from_the_shipped_rgs_maps_on_the_simulated_rig():
     rig = open_rig(sim_config(), scene=scenes.demo_scene())
     try:
-        choice = services.resolve_choice("auto", "auto", "rgs")
-        svc = Services(grounder=services.make_grounder(choice.grounder, rig, task=choice.task),
-                       predictor=services.make_predictor(choice.grasp), kinematics=ArmKinematics())
+        svc = services.build_services(rig, services.resolve_choice("auto", "auto", "rgs"))
         outcome = run_trial(rig, svc, "pass the sponge", until_verify=True)
         assert outcome.grounding_correct and outcome.grasp_success, outcome.summary
     finally:
@@ -38,8 +35,7 @@ def test_rgs_trial_takes_its_grasp_from_the_shipped_rgs_maps_on_the_simulated_ri
 def test_shipped_model_grounds_and_grasps_the_named_object_in_the_demo_scene(instruction):
     rig = open_rig(sim_config(), scene=scenes.demo_scene())
     try:
-        svc = Services(grounder=services.make_grounder("model", rig), predictor=services.make_predictor("mgn"),
-                       kinematics=ArmKinematics())
+        svc = services.build_services(rig, services.Choice("model", "mgn", "rga"))
         outcome = run_trial(rig, svc, instruction, until_verify=True)
         assert outcome.grounding_correct, outcome.summary
         assert outcome.grasp_success, outcome.summary

@@ -8,14 +8,14 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from ogrg_robot.errors import DriverError
+from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.hardware import JointTrajectory
 from ogrg_robot.rig import PANDA_HOME_Q, open_rig, sim_config
 from ogrg_robot.sim import catalog, textures
 from ogrg_robot.sim.arm import SimArm
 from ogrg_robot.sim.camera import SimCamera, covers_workspace, look_down_pose
 from ogrg_robot.sim.gripper import SoftGripper
-from ogrg_robot.sim.rig import open_sim_rig
+from ogrg_robot.sim.rig import SimRig, open_sim_rig
 from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y, PlacedObject, SceneSpec
 from ogrg_robot.sim.world import SimWorld
 
@@ -224,6 +224,28 @@ def test_home_pose_does_not_occlude_the_workspace():
         rig.world.close()
 
 
+def test_open_rig_passes_its_options_to_the_simulated_rig():
+    T = look_down_pose((0.5, 0.05, 0.8))
+    options = dict(seed=3, scene=SceneSpec(objects=FEW_OBJECTS[:2]), camera_size=(64, 48), T_base_camera=T)
+    via_registry, direct = open_rig(sim_config(), **options), open_sim_rig(sim_config(), **options)
+    try:
+        assert isinstance(via_registry, SimRig)
+        a, b = via_registry.camera.capture(), direct.camera.capture()
+        assert a.rgb.shape == (48, 64, 3) and np.allclose(a.T_base_camera, T)
+        np.testing.assert_array_equal(a.rgb, b.rgb)
+    finally:
+        via_registry.close()
+        direct.close()
+
+
+def test_open_rig_refuses_an_option_the_simulated_rig_lacks():
+    with pytest.raises(OgrgError, match=r"^rig driver 'sim' has unknown key 'sede'; allowed: seed, scene, camera_size, "
+                                        r"T_base_camera$"):
+        open_rig(sim_config(), sede=1)
+    with pytest.raises(OgrgError, match=r"^rig driver 'sim' camera_size must be a list of 2 integers, got \(320.5, 240\)$"):
+        open_rig(sim_config(), camera_size=(320.5, 240))
+
+
 def test_follow_ends_within_tolerance_and_records_sim_time(sim_world):
     arm = SimArm(sim_world)
     start = arm.joint_state()
@@ -361,22 +383,6 @@ def test_textured_body_attached_to_the_hand_is_rendered(sim_world):
     arm.follow(quintic(arm.joint_state().q, top_down_ik(sim_world, (0.55, 0.1, 0.3)), 0.8))
     after = np.argwhere(camera.render().body == board).mean(axis=0)
     assert after[1] < before[1] - 10  # moved left in the image with the hand (+y)
-
-
-def test_background_textures_are_deterministic_and_split():
-    assert len(textures.TRAIN_BACKGROUNDS) >= 20 and len(textures.HELDOUT_BACKGROUNDS) >= 10
-    assert not set(textures.TRAIN_BACKGROUNDS) & set(textures.HELDOUT_BACKGROUNDS)
-    images = {i: textures.texture_image(i, size=64) for i in [*textures.TRAIN_BACKGROUNDS, *textures.HELDOUT_BACKGROUNDS]}
-    np.testing.assert_array_equal(textures.texture_image(7, size=64), images[7])
-    keys = list(images)
-    for a in range(len(keys)):
-        for b in range(a + 1, len(keys)):
-            diff = np.abs(images[keys[a]].astype(int) - images[keys[b]].astype(int)).mean()
-            assert diff > 3, (keys[a], keys[b])
-    for img in images.values():
-        hsv_sat = (img.max(axis=2).astype(int) - img.min(axis=2)) / np.maximum(img.max(axis=2), 1)
-        assert hsv_sat.mean() < 0.5  # muted: the saturated catalog colours stand out
-        assert 60 < img.mean() < 230
 
 
 def test_scene_background_changes_the_table_only(sim_world):

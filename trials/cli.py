@@ -77,7 +77,7 @@ def format_rows(rows: list[dict]) -> str:
 @_one_line_errors
 def list_trials(
     limit: int = typer.Option(20, "--limit", "-n", help="How many of the newest trials to show."),
-    status: Optional[str] = typer.Option(None, help="Only running, done or aborted trials."),
+    status: Optional[str] = typer.Option(None, help="Only running, done, failed or aborted trials."),
     method: Optional[str] = typer.Option(None, help="Only trials of this method."),
     rig: Optional[str] = typer.Option(None, help="Only trials on this rig."),
     data_dir: Optional[Path] = DataDir,
@@ -130,7 +130,7 @@ def report(
         raise OgrgError(f"--by takes one of {', '.join(rep.GROUP_COLUMNS)}, not {by!r}")
     if csv and json_out:
         raise OgrgError("--csv and --json print different formats: give one of them")
-    filters = {}
+    filters: dict[str, str | list[str]] = {}
     if rig:
         filters["rig"] = rig
     if method:

@@ -22,7 +22,10 @@ from typing import Any, Iterator
 
 from ogrg_robot.errors import OgrgError
 
-STATUSES = ("running", "done", "aborted")
+# running: under way; done: ran to its end (the labels say how it went); failed: ended before any motion
+# (no object found, no grasp, no safe plan, bad input); aborted: stopped (Ctrl-C, a driver fault, a dead process)
+STATUSES = ("running", "done", "failed", "aborted")
+FINISHED = ("done", "failed")  # what reports count
 BUSY_TIMEOUT_MS = 30_000
 
 # column -> SQL type; the order is the table's
@@ -30,7 +33,7 @@ COLUMNS: dict[str, str] = {
     "id": "TEXT PRIMARY KEY",
     "started_at": "TEXT NOT NULL",  # ISO 8601, UTC
     "finished_at": "TEXT",
-    "status": "TEXT NOT NULL",  # running | done | aborted
+    "status": "TEXT NOT NULL",  # one of STATUSES
     "rig": "TEXT",
     "operator": "TEXT",
     "method": "TEXT",  # e.g. "ogrg", "ogrg-nodepth", "etrg"
@@ -209,7 +212,7 @@ class Ledger:
                 raise self._unknown(trial_id)
 
     def finish(self, trial_id: str, **fields: Any) -> None:
-        """Complete a trial: status ``done`` (unless given), finished_at now, and the outcome fields."""
+        """Complete a trial: status ``done`` (or ``failed``, given), finished_at now, and the outcome fields."""
         fields.setdefault("status", "done")
         fields.setdefault("finished_at", utc_now())
         self.update(trial_id, **fields)

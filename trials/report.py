@@ -1,7 +1,7 @@
 """Success rates from the ledger: the paper's real-robot table, intervals and paired tests.
 
-Rates count finished trials (status ``done``) whose outcome is labelled; aborted trials
-are listed but never counted as failures or successes. Intervals are Wilson score
+Rates count finished trials (status ``done`` or ``failed``: ``trials.ledger.FINISHED``) whose
+outcome is labelled; aborted trials are listed but never counted as failures or successes. Intervals are Wilson score
 intervals (95 %); two methods run on the same scenes are compared with the exact McNemar
 test (a two-sided binomial test on the discordant pairs).
 """
@@ -15,7 +15,9 @@ import math
 from collections import defaultdict
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Sequence
+
+from trials.ledger import FINISHED
 
 Z_95 = 1.959963984540054  # two-sided 95 % normal quantile
 ALPHA = 0.05
@@ -94,7 +96,7 @@ def group_rates(rows: Iterable[dict], by: str = "method") -> list[GroupStats]:
         groups[_group_value(row, column)].append(row)
     out = []
     for name, members in groups.items():
-        done = [r for r in members if r.get("status") == "done"]
+        done = [r for r in members if r.get("status") in FINISHED]
 
         def rate(outcome: str) -> Rate:
             labelled = [r[outcome] for r in done if r.get(outcome) is not None]
@@ -174,11 +176,11 @@ def pair_trials(rows: Iterable[dict], method_a: str, method_b: str, outcome: str
     column = OUTCOMES[outcome]
     by_key: dict[tuple, dict[str, list[dict]]] = defaultdict(lambda: {method_a: [], method_b: []})
     for row in rows:
-        if row.get("status") != "done" or row.get(column) is None or row.get("scene_id") in (None, ""):
+        if row.get("status") not in FINISHED or row.get(column) is None or row.get("scene_id") in (None, ""):
             continue
         if row.get("method") in (method_a, method_b):
             by_key[(row["scene_id"], row.get("instruction") or "")][row["method"]].append(row)
-    pairs = []
+    pairs: list[tuple[bool, bool]] = []
     for members in by_key.values():
         a_rows = sorted(members[method_a], key=lambda r: (r.get("started_at") or "", r["id"]))
         b_rows = sorted(members[method_b], key=lambda r: (r.get("started_at") or "", r["id"]))
@@ -202,10 +204,11 @@ def compare_methods(rows: Iterable[dict], method_a: str, method_b: str, outcome:
 
 
 def _cell(rate: Rate) -> str:
-    if rate.n == 0:
+    value = rate.value
+    if value is None:
         return "-"
     low, high = rate.interval
-    return f"{100 * rate.value:5.1f}  ({rate.successes}/{rate.n})  [{100 * low:.1f}, {100 * high:.1f}]"
+    return f"{100 * value:5.1f}  ({rate.successes}/{rate.n})  [{100 * low:.1f}, {100 * high:.1f}]"
 
 
 def format_table(groups: list[GroupStats], by: str = "method") -> str:
@@ -245,7 +248,7 @@ def to_csv(groups: list[GroupStats], by: str = "method") -> str:
     return buffer.getvalue()
 
 
-def to_json(groups: list[GroupStats], by: str = "method", comparisons: list[PairedComparison] = ()) -> str:
+def to_json(groups: list[GroupStats], by: str = "method", comparisons: Sequence[PairedComparison] = ()) -> str:
     return json.dumps(
         {"by": by, "groups": [g.to_dict() for g in groups], "comparisons": [c.to_dict() for c in comparisons]},
         indent=2,

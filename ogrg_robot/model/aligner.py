@@ -46,7 +46,7 @@ class BiAligner(nn.Module):
         self.k_v = nn.Linear(text_dim, vis_dim)
         self.v_v = nn.Linear(text_dim, vis_dim)
         self.out_v = nn.Linear(vis_dim, vis_dim)  # the 1x1 conv
-        self.gate_v = FeatureGate(vis_dim) if gate_visual else None
+        self.gate_v: FeatureGate | None = FeatureGate(vis_dim) if gate_visual else None
         if update_text:
             # language -> visual (eq 2): queries from words, keys/values from pixels, all in C_t
             self.q_l = nn.Linear(text_dim, text_dim)
@@ -93,6 +93,7 @@ class BiAligner(nn.Module):
         return F.scaled_dot_product_attention(self.q_l(f_in_l), self.k_l(pixels), self.v_l(pixels))
 
     def gated_v(self, f_back_v: torch.Tensor) -> torch.Tensor:
+        assert self.gate_v is not None, "this aligner has no visual gate (the last RGA stage's feeds nothing)"
         return self.gate_v(f_back_v)
 
     def gated_l(self, f_back_l: torch.Tensor, text_mask: torch.Tensor) -> torch.Tensor:

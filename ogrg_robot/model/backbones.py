@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F
@@ -15,6 +16,9 @@ from torch import nn
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.model.config import MINILM, DepthConfig, SwinConfig, TextConfig
+
+if TYPE_CHECKING:
+    from timm.models.swin_transformer import SwinTransformer
 
 
 # ----------------------------------------------------------------------------- weights files
@@ -44,7 +48,7 @@ def stage_window_sizes(grid: int, target: int) -> tuple[int, ...]:
     return tuple(sizes)
 
 
-def build_swin(cfg: SwinConfig, image_size: int, weights: str | None = None) -> nn.Module:
+def build_swin(cfg: SwinConfig, image_size: int, weights: str | None = None) -> SwinTransformer:
     """A timm SwinTransformer without its classifier or final norm (we read every stage)."""
     from timm.models.swin_transformer import SwinTransformer
 
@@ -57,7 +61,7 @@ def build_swin(cfg: SwinConfig, image_size: int, weights: str | None = None) -> 
         embed_dim=cfg.embed_dim,
         depths=cfg.depths,
         num_heads=cfg.num_heads,
-        window_size=stage_window_sizes(grid, cfg.window_size),
+        window_size=stage_window_sizes(grid, cfg.window_size),  # type: ignore[arg-type]  # timm takes one per stage
         mlp_ratio=cfg.mlp_ratio,
         drop_path_rate=cfg.drop_path_rate,
     )

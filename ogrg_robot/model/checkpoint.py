@@ -13,12 +13,17 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 from torch import nn
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.model.config import OGRGConfig, resolve_config
+
+if TYPE_CHECKING:
+    from ogrg_robot.model.mgn import MGN
+    from ogrg_robot.model.ogrg import OGRG
 
 FORMAT = "ogrg-checkpoint/1"
 PARTS = ("ogrg", "mgn")
@@ -27,8 +32,8 @@ PARTS = ("ogrg", "mgn")
 TEXT_PREFIX = "ogrg.text."
 
 
-def save_checkpoint(path: str | Path, config: OGRGConfig, ogrg: nn.Module | None = None,
-                    mgn: nn.Module | None = None, extra: dict[str, str] | None = None) -> Path:
+def save_checkpoint(path: str | Path, config: OGRGConfig, ogrg: OGRG | None = None,
+                    mgn: MGN | None = None, extra: dict[str, str] | None = None) -> Path:
     """Write ``path`` (.safetensors) and its ``.json`` config; returns the safetensors path.
 
     A text encoder that was kept frozen at its pretrained weights (``config.text.source``) is
@@ -132,7 +137,8 @@ def load_ogrg(path: str | Path, expect: str | OGRGConfig | None = None, device: 
     return model.to(device).eval(), config
 
 
-def _with_source_text(model: nn.Module, meta: dict[str, str], tensors: dict[str, torch.Tensor]):
+def _with_source_text(model: OGRG, meta: dict[str, str],
+                      tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """``tensors`` completed with the text encoder a file omits (frozen at its source): loaded from there."""
     if meta.get("text_weights") != "source":
         return tensors
@@ -142,7 +148,7 @@ def _with_source_text(model: nn.Module, meta: dict[str, str], tensors: dict[str,
     return {**tensors, **{TEXT_PREFIX + k: v for k, v in model.text.state_dict().items()}}
 
 
-def load_fitting(model: nn.Module, path: str | Path) -> bool:
+def load_fitting(model: OGRG, path: str | Path) -> bool:
     """Start an OGRG ``model`` from every tensor of ``path``'s OGRG part that fits it (by name and shape).
 
     For fine-tuning into another task or architecture (RGA -> RGS, a part added); the parts that do

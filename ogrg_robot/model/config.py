@@ -137,7 +137,7 @@ class OGRGConfig:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "OGRGConfig":
+    def from_dict(cls, d: dict) -> OGRGConfig:
         try:
             d = dict(d)
             d["swin"] = SwinConfig(**_tuples(d["swin"]))
@@ -165,7 +165,7 @@ class OGRGConfig:
             d.pop("depth")
         return d
 
-    def differences(self, other: "OGRGConfig") -> list[str]:
+    def differences(self, other: OGRGConfig) -> list[str]:
         """Dotted names of the architecture fields where ``other`` differs from this config."""
         return _diff(self.architecture(), other.architecture())
 
@@ -250,7 +250,7 @@ def preset_config(name: str, task: Task = "rga", image_size: int | None = None) 
     return dataclasses.replace(cfg, **changes)
 
 
-def resolve_config(preset: "str | OGRGConfig", task: Task | None = None) -> OGRGConfig:
+def resolve_config(preset: str | OGRGConfig, task: Task | None = None) -> OGRGConfig:
     """A config from a preset name or a config; ``task`` (if given) overrides the config's task."""
     if isinstance(preset, OGRGConfig):
         if task is None or task == preset.task:

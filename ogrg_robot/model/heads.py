@@ -45,5 +45,5 @@ class FCNHead(nn.Module):
         return upsample(self.predict(self.decode(feats)), out_size)
 
 
-def upsample(maps: torch.Tensor, out_size: tuple[int, int]) -> torch.Tensor:
+def upsample(maps: torch.Tensor, out_size: tuple[int, int] | torch.Size) -> torch.Tensor:
     return F.interpolate(maps, size=out_size, mode="bilinear", align_corners=False)

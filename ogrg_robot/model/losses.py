@@ -14,6 +14,8 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import torch
 import torch.nn.functional as F
 
@@ -42,7 +44,7 @@ def rgs_loss(
     for name, target in (("quality", quality), ("sin2", sin2), ("cos2", cos2), ("width", width)):
         parts[name] = _valid_mean(F.smooth_l1_loss(outputs[name], target.to(outputs[name].dtype), reduction="none"),
                                   valid)
-    total = sum(parts.values())
+    total = cast(torch.Tensor, sum(parts.values()))
     return total, {k: float(v.detach()) for k, v in parts.items()}
 
 

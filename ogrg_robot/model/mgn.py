@@ -37,7 +37,7 @@ def rotation_grid(angles: torch.Tensor, size: int) -> torch.Tensor:
     return F.affine_grid(theta, [len(angles), 1, size, size], align_corners=False)
 
 
-def rotate_images(x: torch.Tensor, angles: torch.Tensor, grid: torch.Tensor | None = None) -> torch.Tensor:
+def rotate_images(x: torch.Tensor, angles: torch.Tensor | None, grid: torch.Tensor | None = None) -> torch.Tensor:
     """Turn each square image's content counter-clockwise (as seen) by ``angles`` radians about its centre.
 
     Outside samples are zero. ``grid`` (from rotation_grid) saves rebuilding it for fixed angles.
@@ -45,6 +45,8 @@ def rotate_images(x: torch.Tensor, angles: torch.Tensor, grid: torch.Tensor | No
     if x.shape[-1] != x.shape[-2]:
         raise ValueError("rotate_images needs square images (pad first)")
     if grid is None:
+        if angles is None:
+            raise ValueError("rotate_images needs the angles or their grid")
         grid = rotation_grid(angles.to(torch.float32), x.shape[-1])
     return F.grid_sample(x, grid.to(x.dtype), mode="bilinear", padding_mode="zeros", align_corners=False)
 

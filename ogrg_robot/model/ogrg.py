@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import torch
 from torch import nn
@@ -83,20 +84,21 @@ class OGRG(nn.Module):
             BiAligner(d, text_dim, update_text=cfg.bidirectional and i < 3, gate_visual=cfg.task == "rgs" or i < 3)
             for i, d in enumerate(dims)
         )
-        self.bypass_v = None
+        self.bypass_v: nn.ModuleList | None = None
         if cfg.db:
             from timm.models.swin_transformer import PatchMerging
 
             self.bypass_v = nn.ModuleList(PatchMerging(dims[i], dims[i + 1]) for i in range(3))
         self.outputs = RGS_OUTPUTS if cfg.task == "rgs" else RGA_OUTPUTS
         self.head = FCNHead(dims, cfg.head_channels, len(self.outputs))
-        self.reference = None
+        self.reference: nn.Conv2d | None = None
         if cfg.reference_head:
-            self.reference = nn.Conv2d(cfg.head_channels[-1], 1, 1)
+            reference = nn.Conv2d(cfg.head_channels[-1], 1, 1)
             # Zero weights (no gradient into the shared head at first) and a bias that predicts no object.
-            nn.init.zeros_(self.reference.weight)
-            nn.init.constant_(self.reference.bias, -4.0)
-        self.position = None
+            nn.init.zeros_(reference.weight)
+            nn.init.constant_(cast(torch.Tensor, reference.bias), -4.0)  # Conv2d has a bias by default
+            self.reference = reference
+        self.position: nn.Linear | None = None
         if cfg.position_features:
             self.position = nn.Linear(2 + 4 * len(POSITION_FREQUENCIES), dims[0])
             nn.init.zeros_(self.position.weight)  # starts as the plain network
@@ -145,7 +147,7 @@ class OGRG(nn.Module):
         first = groups[0]
         carry_v = carry_l = None  # db: gated fused features on their way to the next aligner
         feats = OGRGFeatures([], [], [], [])
-        for i, (stage, aligner) in enumerate(zip(self.visual.layers, self.aligners)):
+        for i, (stage, aligner) in enumerate(zip(self.visual.layers, cast("list[BiAligner]", self.aligners))):
             f_in_v = stage(x)
             a_v = f_in_v if (i > 0 or f_d is None) else f_in_v + f_d
             if i == 0:  # from here on every row has its own text
@@ -154,7 +156,7 @@ class OGRG(nn.Module):
                 hidden = self.text.run_layers(hidden, mask4d, first, first + groups[i])
                 first += groups[i]
             a_l = hidden
-            if cfg.db and i > 0:
+            if self.bypass_v is not None and i > 0:  # cfg.db
                 a_v = a_v + self.bypass_v[i - 1](carry_v)
                 if carry_l is not None:
                     a_l = a_l + carry_l
@@ -197,12 +199,15 @@ class OGRG(nn.Module):
     # ------------------------------------------------------------------------------------
     def parts(self) -> dict[str, list[nn.Module]]:
         """The model's parts, as `ogrg model info` counts them."""
+        def present(*modules: nn.Module | None) -> list[nn.Module]:
+            return [m for m in modules if m is not None]
+
         return {
-            "visual": [self.visual] + ([self.position] if self.position is not None else []),
-            "language": [self.text],
-            "depth": [self.depth] if self.depth is not None else [],
-            "aligners": [self.aligners] + ([self.bypass_v] if self.bypass_v is not None else []),
-            "head": [self.head] + ([self.reference] if self.reference is not None else []),
+            "visual": present(self.visual, self.position),
+            "language": present(self.text),
+            "depth": present(self.depth),
+            "aligners": present(self.aligners, self.bypass_v),
+            "head": present(self.head, self.reference),
         }
 
 

@@ -19,8 +19,12 @@ input independent of the camera's height above the table.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import torch  # imported where tensors are made: the CLI imports this module without torch
 
 IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32)
 IMAGENET_STD = np.array([0.229, 0.224, 0.225], dtype=np.float32)
@@ -42,7 +46,7 @@ class Letterbox:
     pad_y: int
 
     @classmethod
-    def fit(cls, frame_h: int, frame_w: int, size: int) -> "Letterbox":
+    def fit(cls, frame_h: int, frame_w: int, size: int) -> Letterbox:
         scale = min(size / frame_w, size / frame_h)
         new_w, new_h = max(1, round(frame_w * scale)), max(1, round(frame_h * scale))
         return cls(frame_w, frame_h, size, scale, new_w, new_h, (size - new_w) // 2, (size - new_h) // 2)
@@ -108,8 +112,8 @@ def normalise_rgb(rgb: np.ndarray) -> np.ndarray:
 
 @dataclass
 class FrameTensors:
-    image: "torch.Tensor"  # (3, S, S) float32, normalised; padding 0  # noqa: F821
-    depth: "torch.Tensor"  # (1, S, S) float32, relative depth; invalid/padding 0  # noqa: F821
+    image: torch.Tensor  # (3, S, S) float32, normalised; padding 0
+    depth: torch.Tensor  # (1, S, S) float32, relative depth; invalid/padding 0
     box: Letterbox
 
 

@@ -187,6 +187,7 @@ class ArmKinematics:
             if success:
                 best = result
                 break
+        assert best is not None  # restarts + 1 >= 1 tries
         best.iterations = total_iterations
         return best
 

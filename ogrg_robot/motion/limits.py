@@ -7,6 +7,7 @@ FR3 never share one set of numbers by accident.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -81,7 +82,7 @@ _FR3 = dict(
     dddq_max=[5000.0] * 7,
 )
 
-_KNOWN = {"panda": _PANDA, "fr3": _FR3}
+_KNOWN: dict[str, dict[str, Any]] = {"panda": _PANDA, "fr3": _FR3}
 
 
 def known_models() -> list[str]:

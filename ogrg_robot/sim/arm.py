@@ -6,6 +6,7 @@ import numpy as np
 
 from ogrg_robot.errors import DriverError
 from ogrg_robot.hardware import Arm, FollowResult, JointState, JointTrajectory
+from ogrg_robot.sim.world import SimWorld
 
 RECORD_PERIOD = 0.01  # s of simulated time between recorded joint states
 # A joint further than this from where the trajectory wants it means the arm is blocked
@@ -23,7 +24,7 @@ class SimArm(Arm):
 
     def __init__(
         self,
-        world,
+        world: SimWorld,
         max_tracking_error: float = MAX_TRACKING_ERROR,
         record_period: float = RECORD_PERIOD,
         final_tolerance: float = FINAL_TOLERANCE,

@@ -20,6 +20,7 @@ import numpy as np
 
 from ogrg_robot.hardware import Camera, CameraIntrinsics, RGBDFrame
 from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
+from ogrg_robot.sim.world import SimWorld
 
 # Straight down over the workspace centre.
 DEFAULT_POSITION = (0.55, 0.0, 0.75)
@@ -34,6 +35,26 @@ def look_down_pose(position=DEFAULT_POSITION) -> np.ndarray:
     T = np.eye(4)
     # Columns are the camera axes in the base frame: x_cam = -y_base, y_cam = -x_base, z_cam = -z_base.
     T[:3, :3] = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    T[:3, 3] = position
+    return T
+
+
+def look_at_pose(position, target=(0.55, 0.0, 0.0), image_up=(1.0, 0.0, 0.0)) -> np.ndarray:
+    """T_base_camera for a camera at ``position`` looking at ``target``, the image's top towards ``image_up``.
+
+    ``image_up`` is a base-frame direction (default +x, as the look-down camera); it must not be
+    parallel to the viewing direction. ``look_at_pose((0.55, 0, 0.75))`` equals ``look_down_pose()``.
+    """
+    position, target = np.asarray(position, dtype=float), np.asarray(target, dtype=float)
+    z = target - position
+    z /= np.linalg.norm(z)
+    down = -np.asarray(image_up, dtype=float)
+    x = np.cross(down, z)
+    if np.linalg.norm(x) < 1e-9:
+        raise ValueError("image_up is parallel to the viewing direction")
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
     T[:3, 3] = position
     return T
 
@@ -93,7 +114,7 @@ class SimCamera(Camera):
 
     def __init__(
         self,
-        world,
+        world: SimWorld,
         size: tuple[int, int] = (320, 240),
         T_base_camera: np.ndarray | None = None,
         intrinsics: CameraIntrinsics | None = None,
@@ -145,8 +166,8 @@ class SimCamera(Camera):
         depth = depth_buffer_to_metric(d, self.near, self.far).astype(np.float32)
         depth[nothing | (d >= 1.0)] = np.nan
         body = np.where(nothing, -1, seg & 0xFFFFFF).astype(np.int32)
-        link = np.where(nothing, -1, (seg >> 24) - 1).astype(np.int32)
-        return SimRender(rgb=rgb, depth=depth, body=body, link=link, timestamp=self.world.time)
+        links = np.where(nothing, -1, (seg >> 24) - 1).astype(np.int32)
+        return SimRender(rgb=rgb, depth=depth, body=body, link=links, timestamp=self.world.time)
 
     def _links_out_of_view(self) -> list[tuple[int, tuple]]:
         """The arm's links (index, colour) whose bounding boxes lie wholly outside the view.
@@ -165,7 +186,10 @@ class SimCamera(Camera):
         hidden = []
         for shape in p.getVisualShapeData(robot, physicsClientId=c):
             link, colour = shape[1], tuple(shape[7])
-            if colour[3] > 0.0 and not self._box_in_view(*p.getAABB(robot, link, physicsClientId=c), T_cam_base):
+            if colour[3] <= 0.0:
+                continue
+            lo, hi = p.getAABB(robot, link, physicsClientId=c)
+            if not self._box_in_view(lo, hi, T_cam_base):
                 hidden.append((link, colour))
         return hidden
 

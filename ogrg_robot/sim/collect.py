@@ -13,11 +13,14 @@ import os
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from ogrg_robot.errors import OgrgError
+from ogrg_robot.errors import DriverError, OgrgError
+from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.perception import SceneObject
+from ogrg_robot.sim.spec import SceneSpec
 
 N_ROTATIONS = 6  # the paper's MGN: 6 orientations, 30 degrees apart
 KINDS = ("abs", "rel", "attr_cls", "attr_base")
@@ -32,7 +35,7 @@ class CollectConfig:
     max_objects: int = 7
     instructions_per_kind: int = 1
     grasps_per_scene: int = 4
-    backgrounds: str = "train"  # "train" or "heldout"
+    backgrounds: str = "train"  # "train" or "heldout": ogrg_robot.sim.textures' split
     workers: int = 1
     shard: tuple[int, int] = (0, 1)
     grasp_width: float = 0.08  # the fixed opening l* of RGA
@@ -89,7 +92,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> int:
     return len(todo)
 
 
-_collector: "SceneCollector | None" = None
+_collector: SceneCollector | None = None
 
 
 def _init_worker(cfg: CollectConfig) -> None:
@@ -98,7 +101,43 @@ def _init_worker(cfg: CollectConfig) -> None:
 
 
 def _write_in_worker(index: int) -> str:
+    assert _collector is not None, "the pool's initializer builds the collector"
     return str(_collector.write(index))
+
+
+def sample_spec(cfg: CollectConfig, rng: np.random.Generator) -> SceneSpec:
+    """The scene of one collected index: a grasp-protocol scene (``cfg.protocol_share`` of them) or a random one.
+
+    Backgrounds come from ``cfg.backgrounds``' half of the split in ogrg_robot.sim.textures.
+    """
+    from ogrg_robot.sim import catalog, scenes
+
+    if cfg.protocol_share > 0 and rng.random() < cfg.protocol_share:
+        name = catalog.CATALOG[int(rng.integers(len(catalog.CATALOG)))].name
+        background = _background(cfg, rng)
+        try:
+            return scenes.grasp_eval_scene(rng, name, int(rng.choice([4, 7])), background)
+        except OgrgError:
+            pass  # three of this object and the distractors do not fit: a random scene instead
+    return scenes.random_scene(
+        rng,
+        n_objects=int(rng.integers(cfg.min_objects, cfg.max_objects + 1)),
+        duplicates=bool(rng.random() < 0.5),
+        background=_background(cfg, rng),
+    )
+
+
+def _background(cfg: CollectConfig, rng: np.random.Generator) -> int:
+    from ogrg_robot.sim.textures import HELDOUT_BACKGROUNDS, TRAIN_BACKGROUNDS
+
+    pool = TRAIN_BACKGROUNDS if cfg.backgrounds == "train" else HELDOUT_BACKGROUNDS
+    return int(rng.choice(list(pool)))
+
+
+def _segmentation(frame: RGBDFrame) -> np.ndarray:
+    """The frame's instance ids (body ids, -1 elsewhere), which the simulated camera always writes."""
+    assert frame.segmentation is not None
+    return frame.segmentation
 
 
 class SceneCollector:
@@ -107,10 +146,11 @@ class SceneCollector:
     def __init__(self, cfg: CollectConfig) -> None:
         from ogrg_robot.motion.kinematics import ArmKinematics
         from ogrg_robot.motion.limits import limits_for
-        from ogrg_robot.rig import open_rig, sim_config
+        from ogrg_robot.rig import sim_config
+        from ogrg_robot.sim.rig import open_sim_rig
 
         self.cfg = cfg
-        self.rig = open_rig(sim_config())
+        self.rig = open_sim_rig(sim_config())
         self.world = self.rig.world
         self.kinematics = ArmKinematics()
         self.limits = limits_for("panda")
@@ -123,20 +163,20 @@ class SceneCollector:
         os.replace(tmp, path)  # a killed worker never leaves a half-written scene
         return path
 
-    def collect_scene(self, index: int) -> dict[str, np.ndarray]:
+    def collect_scene(self, index: int) -> dict[str, Any]:
+        """The arrays of scene ``index``'s npz file."""
         from ogrg_robot import language
-        from ogrg_robot.sim import scenes
 
         rng = np.random.default_rng([self.cfg.seed, index])
-        spec = self._scene(rng)
+        spec = sample_spec(self.cfg, rng)
         frame, objects = self._load(spec)
         counts = Counter(o.name for o in objects)
         repeated = [o.instance_id for o in objects if counts[o.name] > 1]
-        instructions = []
+        instructions: list[dict[str, Any]] = []
         for kind in KINDS:
             for _ in range(self.cfg.instructions_per_kind):
                 ins = None
-                share = self.cfg.repeated_target_share  # 0 draws nothing: data sets collected before stay the same
+                share = self.cfg.repeated_target_share  # 0 draws no random number here
                 if kind in ("abs", "rel") and repeated and share > 0 and rng.random() < share:
                     ins = language.generate(objects, rng, kind=kind, targets=repeated)
                 if ins is None:
@@ -148,12 +188,13 @@ class SceneCollector:
         # Simulator body ids depend on what was loaded before: store ids 1..n in scene order instead,
         # so that a scene file is the same whichever worker wrote it and after what.
         canonical = {o.instance_id: i + 1 for i, o in enumerate(objects)}
-        segmentation = np.full(frame.segmentation.shape, -1, np.int32)
+        bodies = _segmentation(frame)
+        segmentation = np.full(bodies.shape, -1, np.int32)
         for body, new_id in canonical.items():
-            segmentation[frame.segmentation == body] = new_id
-        for ins in instructions:
-            ins["target"] = canonical[ins["target"]]
-            ins["reference"] = canonical.get(ins["reference"])
+            segmentation[bodies == body] = new_id
+        for entry in instructions:
+            entry["target"] = canonical[entry["target"]]
+            entry["reference"] = canonical.get(entry["reference"])
         for g in grasps:
             g[4] = canonical[int(g[4])]
         objects = [SceneObject(canonical[o.instance_id], o.name, o.position) for o in objects]
@@ -170,39 +211,17 @@ class SceneCollector:
             "background": np.int32(spec.background),
         }
 
-    def _scene(self, rng: np.random.Generator):
-        from ogrg_robot.sim import catalog, scenes
-
-        if self.cfg.protocol_share > 0 and rng.random() < self.cfg.protocol_share:
-            name = catalog.CATALOG[int(rng.integers(len(catalog.CATALOG)))].name
-            background = self._background(rng)
-            try:
-                return scenes.grasp_eval_scene(rng, name, int(rng.choice([4, 7])), background)
-            except OgrgError:
-                pass  # three of this object and the distractors do not fit: a random scene instead
-        return scenes.random_scene(
-            rng,
-            n_objects=int(rng.integers(self.cfg.min_objects, self.cfg.max_objects + 1)),
-            duplicates=bool(rng.random() < 0.5),
-            background=self._background(rng),
-        )
-
-    def _background(self, rng: np.random.Generator) -> int:
-        from ogrg_robot.sim.textures import HELDOUT_BACKGROUNDS, TRAIN_BACKGROUNDS
-
-        pool = TRAIN_BACKGROUNDS if self.cfg.backgrounds == "train" else HELDOUT_BACKGROUNDS
-        return int(rng.choice(list(pool)))
-
-    def _load(self, spec):
+    def _load(self, spec: SceneSpec) -> tuple[RGBDFrame, list[SceneObject]]:
         from ogrg_robot.rig import PANDA_HOME_Q
 
         self.rig.gripper.open()
         self.world.start_case(spec, np.asarray(PANDA_HOME_Q))  # the arm out of the way while the objects settle
-        return self.rig.camera.capture(), self.rig.truth.objects()
+        return self.rig.camera.capture(), self.world.objects()
 
-    def _grasp_attempts(self, spec, frame, objects, rng) -> list[list[float]]:
+    def _grasp_attempts(self, spec: SceneSpec, frame: RGBDFrame, objects: list[SceneObject],
+                        rng: np.random.Generator) -> list[list[float]]:
         """Try grasps at sampled pixels and rotations; label each by whether its target was lifted."""
-        visible = [o for o in objects if (frame.segmentation == o.instance_id).sum() > 20]
+        visible = [o for o in objects if (_segmentation(frame) == o.instance_id).sum() > 20]
         attempts = []
         for _ in range(self.cfg.grasps_per_scene if visible else 0):
             target = visible[int(rng.integers(len(visible)))]
@@ -212,12 +231,12 @@ class SceneCollector:
             self._load(spec)  # the attempt moved things: rebuild the identical scene
         return attempts
 
-    def _sample_action(self, frame, instance_id: int, rng) -> tuple[int, int, int]:
+    def _sample_action(self, frame: RGBDFrame, instance_id: int, rng: np.random.Generator) -> tuple[int, int, int]:
         """Half of the attempts near the geometric grasp (to see successes), half anywhere on the object."""
         from ogrg_robot.grasp.geometric import GeometricGraspPredictor
         from ogrg_robot.perception import Grounding
 
-        mask = frame.segmentation == instance_id
+        mask = _segmentation(frame) == instance_id
         vs, us = np.nonzero(mask)
         if rng.random() < 0.5:
             g = GeometricGraspPredictor().predict(frame, Grounding(mask=mask))
@@ -229,9 +248,13 @@ class SceneCollector:
         i = int(rng.integers(len(us)))
         return int(us[i]), int(vs[i]), int(rng.integers(N_ROTATIONS))
 
-    def _attempt(self, frame, u: int, v: int, k: int, instance_id: int) -> bool:
+    def _attempt(self, frame: RGBDFrame, u: int, v: int, k: int, instance_id: int) -> bool:
+        """One simulated pick at pixel (u, v), rotation k: teleported above the grasp, then descend,
+        close and lift; True when ``instance_id`` came up. A blocked arm (DriverError) is a failed
+        grasp; any other error is a bug and propagates."""
         from ogrg_robot.grasp.pose import grasp_pose_in_base
-        from ogrg_robot.motion.pick import GripperCommand, Move, PlanFailure, Verify, plan_pick
+        from ogrg_robot.motion.execute import execute_plan
+        from ogrg_robot.motion.pick import PlanFailure, plan_pick
         from ogrg_robot.perception import PixelGrasp
         from ogrg_robot.rig import PANDA_HOME_Q
 
@@ -244,19 +267,9 @@ class SceneCollector:
                          1.0, np.asarray(PANDA_HOME_Q))
         if isinstance(plan, PlanFailure):
             return False
-        for step in plan.steps:
-            if isinstance(step, Move) and step.label == "approach":
-                self.world.reset_robot(step.trajectory.q[-1])  # skip the long approach: teleport above the grasp
-            elif isinstance(step, Move):
-                try:
-                    self.rig.arm.follow(step.trajectory)
-                except Exception:  # noqa: BLE001 - a collision during an attempt is a failed grasp
-                    return False
-            elif isinstance(step, GripperCommand):
-                if step.action == "close":
-                    self.rig.gripper.close()
-                else:
-                    self.rig.gripper.open()
-            elif isinstance(step, Verify):
-                return instance_id in self.rig.truth.lifted()
-        return False
+        try:
+            lifted = execute_plan(plan, self.rig.arm, self.rig.gripper, lifted=self.world.lifted,
+                                  stop_at_verify=True, teleport_approach=self.world.reset_robot)
+        except DriverError:  # the simulated arm was blocked (a collision): a failed grasp
+            return False
+        return instance_id in lifted

@@ -11,6 +11,7 @@ width or force feedback: ``width()`` and ``holding()`` return None.
 from __future__ import annotations
 
 from ogrg_robot.hardware import Gripper
+from ogrg_robot.sim.world import SimWorld
 
 OPEN_POSITION = 0.04  # m per finger (the Panda's 8 cm opening)
 CLOSE_FORCE = 15.0  # N per finger: the jaw's force at working pressure
@@ -25,7 +26,7 @@ class SoftGripper(Gripper):
 
     def __init__(
         self,
-        world,
+        world: SimWorld,
         close_force: float = CLOSE_FORCE,
         close_settle: float = CLOSE_SETTLE_S,
         open_settle: float = OPEN_SETTLE_S,

@@ -1,13 +1,13 @@
 """The simulated rig: a pybullet Panda with a soft gripper and a fixed camera over the table.
 
-Registered as the entry point ``rig.sim``; ``ogrg_robot.rig.open_rig`` calls it with the
-rig config and the options the CLI passes (``seed``, ``scene`` ...).
+Registered as the entry point ``rig.sim`` (``SimRig``); ``ogrg_robot.rig.open_rig`` checks its
+options against ``SimRigConfig`` and calls ``SimRig.from_config``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import ClassVar
 
 import numpy as np
 
@@ -19,11 +19,27 @@ from ogrg_robot.sim.spec import SceneSpec
 from ogrg_robot.sim.world import SimWorld
 
 
+@dataclass(frozen=True)
+class SimRigConfig:
+    """The simulated rig's options, as ``open_rig(sim_config(), **options)`` takes them (see ``open_sim_rig``)."""
+
+    seed: int = 0
+    scene: SceneSpec | None = None
+    camera_size: tuple[int, int] = (320, 240)  # width, height
+    T_base_camera: np.ndarray | None = None
+
+
 @dataclass
 class SimRig(Rig):
     """A rig whose devices live in one simulated world, which also knows the scene's ground truth."""
 
+    config_class: ClassVar[type[SimRigConfig]] = SimRigConfig
     world: SimWorld = field(kw_only=True)
+
+    @classmethod
+    def from_config(cls, config: RigConfig, options: SimRigConfig) -> SimRig:
+        return open_sim_rig(config, seed=options.seed, scene=options.scene, camera_size=options.camera_size,
+                            T_base_camera=options.T_base_camera)
 
     @property
     def truth(self) -> SimWorld:
@@ -40,7 +56,6 @@ def open_sim_rig(
     scene: SceneSpec | None = None,
     camera_size: tuple[int, int] = (320, 240),
     T_base_camera: np.ndarray | None = None,
-    **_: Any,
 ) -> SimRig:
     """Build the world, put the arm at ``config.home_q`` with the gripper open, load ``scene``.
 

@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import math
 import weakref
+from collections.abc import Sequence
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
@@ -130,7 +132,7 @@ class SimWorld:
     def __enter__(self) -> "SimWorld":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def link_index(self, name: str) -> int:
@@ -139,6 +141,20 @@ class SimWorld:
             return self._links[name]
         except KeyError:
             raise OgrgError(f"the Panda has no link '{name}'; links: {', '.join(self._links)}") from None
+
+    def link_pose(self, name: str) -> np.ndarray:
+        """T_base_link of a Panda link (4x4) at the arm's current joint angles."""
+        p, c = self._p, self.client
+        index = self.link_index(name)
+        if index == -1:
+            pos, orn = p.getBasePositionAndOrientation(self.robot_id, physicsClientId=c)
+        else:
+            state = p.getLinkState(self.robot_id, index, computeForwardKinematics=1, physicsClientId=c)
+            pos, orn = state[4], state[5]
+        T = np.eye(4)
+        T[:3, :3] = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        T[:3, 3] = pos
+        return T
 
     # -- robot ---------------------------------------------------------------------------
 
@@ -170,7 +186,7 @@ class SimWorld:
         """Hold the arm still at ``q`` (default: where it is now)."""
         self.command_arm(self.arm_q() if q is None else q)
 
-    def reset_robot(self, q7, finger_opening: float | None = None) -> None:
+    def reset_robot(self, q7: Sequence[float] | np.ndarray, finger_opening: float | None = None) -> None:
         """Teleport the arm to ``q7`` at rest and hold it there (for fast data collection).
 
         ``finger_opening`` (0 to 0.04 m per finger) also teleports the fingers; None keeps them.
@@ -226,7 +242,7 @@ class SimWorld:
             self._p.removeBody(placed.body_id, physicsClientId=self.client)
         self._placed = []
 
-    def start_case(self, spec: SceneSpec, q7) -> list[int]:
+    def start_case(self, spec: SceneSpec, q7: Sequence[float] | np.ndarray) -> list[int]:
         """Home the arm to ``q7`` with the fingers open, then load ``spec``: a trial or grasp attempt in a row
         starts from the same scene whatever the last one left (an arm stopped low over the table, an
         object in the hand would otherwise be in the way of the new objects as they fall and settle).
@@ -279,12 +295,10 @@ class SimWorld:
             (r,) = obj.size
             col = p.createCollisionShape(p.GEOM_SPHERE, radius=r, physicsClientId=c)
             vis = p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=obj.rgba, physicsClientId=c)
-        elif g == "capsule":
+        else:  # capsule
             r, length = obj.size
             col = p.createCollisionShape(p.GEOM_CAPSULE, radius=r, height=length, physicsClientId=c)
             vis = p.createVisualShape(p.GEOM_CAPSULE, radius=r, length=length, rgbaColor=obj.rgba, physicsClientId=c)
-        else:  # pragma: no cover - the catalog's Literal type rules this out
-            raise OgrgError(f"catalog object {obj.name} has unknown geometry '{g}'")
         if g == "capsule":
             # Lying on its side: the capsule's axis (pybullet: local z) along the object's yawed x axis.
             orn = p.getQuaternionFromEuler((0.0, math.pi / 2, yaw))
@@ -322,7 +336,8 @@ class SimWorld:
         out = []
         for pl in self._placed:
             pos, _ = self._p.getBasePositionAndOrientation(pl.body_id, physicsClientId=self.client)
-            out.append(SceneObject(instance_id=pl.body_id, name=pl.spec.name, position=tuple(float(v) for v in pos)))
+            x, y, z = (float(v) for v in pos)
+            out.append(SceneObject(instance_id=pl.body_id, name=pl.spec.name, position=(x, y, z)))
         return out
 
     def pose(self, instance_id: int) -> np.ndarray:
@@ -354,7 +369,7 @@ class SimWorld:
         return [pl.body_id for pl in self._placed if self.lowest_point(pl.body_id) >= min_height]
 
 
-def _disconnect(p, client: int) -> None:
+def _disconnect(p: ModuleType, client: int) -> None:
     try:
         p.disconnect(physicsClientId=client)
     except Exception:  # noqa: BLE001 - already gone

@@ -29,7 +29,8 @@ import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
+from collections.abc import Callable, Iterator
 
 from ogrg_robot.errors import OgrgError
 
@@ -267,8 +268,8 @@ def train(
     model = model.to(device)
     if len(dataset) == 0:
         raise OgrgError("the training set is empty; check the data path and split")
-    sampler = DistributedSampler(dataset, num_replicas=info.world_size, rank=info.rank, shuffle=True,
-                                 seed=cfg.seed, drop_last=False)
+    sampler: DistributedSampler[Any] = DistributedSampler(dataset, num_replicas=info.world_size, rank=info.rank,
+                                                          shuffle=True, seed=cfg.seed, drop_last=False)
     per_epoch = len(sampler) // cfg.batch_size if cfg.drop_last else math.ceil(len(sampler) / cfg.batch_size)
     if per_epoch == 0:
         raise OgrgError(f"{len(dataset)} samples over {info.world_size} process(es) make no full batch of "
@@ -344,7 +345,7 @@ def train(
                     log_file.write(json.dumps({"step": step, "epoch": epoch, "loss": last_loss, "lr": lr_now}) + "\n")
                     log_file.flush()
                     if on_log is not None:
-                        on_log(step, last_loss, lr_now)
+                        on_log(step, last_loss, float(lr_now))
                 if cfg.checkpoint_every and step % cfg.checkpoint_every == 0 and step < total and info.is_main:
                     result.checkpoint = _save_checkpoint(out_dir, model, optimizer, scheduler, step,
                                                          step // per_epoch, last_loss, cfg, model_config)

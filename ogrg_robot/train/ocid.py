@@ -109,12 +109,18 @@ class OcidVlg:
         index %= len(self)
         entry = self.entries[index]
         paths = self.paths(index)
-        bgr = cv2.imread(str(paths["rgb"]), cv2.IMREAD_COLOR)
-        depth_mm = cv2.imread(str(paths["depth"]), cv2.IMREAD_UNCHANGED)
-        instances = cv2.imread(str(paths["mask"]), cv2.IMREAD_UNCHANGED)
-        for kind, img in (("rgb", bgr), ("depth", depth_mm), ("mask", instances)):
-            if img is None:
-                raise OgrgError(f"cannot read {paths[kind]} (entry {index} of {self.split}); check the data set is complete")
+
+        def read(kind: str, flags: int) -> np.ndarray:
+            image = cv2.imread(str(paths[kind]), flags)
+            if image is None:
+                raise OgrgError(f"cannot read {paths[kind]} (entry {index} of {self.split}); "
+                                "check the data set is complete")
+            return image
+
+        bgr = read("rgb", cv2.IMREAD_COLOR)
+        depth_mm = read("depth", cv2.IMREAD_UNCHANGED)
+        instances = read("mask", cv2.IMREAD_UNCHANGED)
+        x, y, w, h = (float(b) for b in entry["box"])
         depth = depth_mm.astype(np.float32) / 1000.0
         depth[depth_mm == 0] = np.nan
         if instances.ndim == 3:
@@ -123,10 +129,10 @@ class OcidVlg:
         return OcidSample(
             rgb=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),
             depth=depth,
-            mask=instances == instance_id,
+            mask=np.equal(instances, instance_id),
             grasps=rects_from_corners(entry.get("grasps", [])),
             sentence=str(entry["question"]),
-            box=tuple(float(b) for b in entry["box"]),
+            box=(x, y, w, h),
             instance_id=instance_id,
             scene_id=str(entry["image_filename"]),
             index=index,

@@ -12,6 +12,7 @@ import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -19,10 +20,15 @@ from torch.utils.data import Dataset
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.model.config import OGRGConfig, with_mask_threshold
-from ogrg_robot.model.preprocess import letterbox_array, prepare_frame, tokenize
+from ogrg_robot.model.preprocess import Letterbox, letterbox_array, prepare_frame, tokenize
+
+if TYPE_CHECKING:
+    from ogrg_robot.train.engine import TrainConfig, TrainResult
+
+ScenesDirs = Path | list[Path]  # one collected folder, or several
 
 
-def scene_files(scene_dirs: Path | list[Path]) -> list[Path]:
+def scene_files(scene_dirs: ScenesDirs) -> list[Path]:
     """The scene files of one collected folder, or of several in the order given."""
     files = []
     for scene_dir in scene_dirs if isinstance(scene_dirs, (list, tuple)) else [scene_dirs]:
@@ -38,7 +44,7 @@ class _Frame:
     image: torch.Tensor
     depth: torch.Tensor
     segmentation: np.ndarray  # letterboxed instance ids
-    box: object
+    box: Letterbox
 
 
 class _SceneCache:
@@ -64,8 +70,9 @@ class GroundingDataset(Dataset):
     so that every scene also teaches its mirrored and upside-down twins.
     """
 
-    def __init__(self, scene_dir: Path, config: OGRGConfig, tokenizer, flip_augment: bool = False) -> None:
-        from ogrg_robot.model.inference import VIEWS, flipped_instruction
+    def __init__(self, scene_dir: ScenesDirs, config: OGRGConfig, tokenizer, flip_augment: bool = False) -> None:
+        from ogrg_robot.model.inference_config import VIEWS
+        from ogrg_robot.model.views import flipped_instruction
 
         self.cache = _SceneCache(scene_files(scene_dir), config.image_size)
         self.items = [(s, ins) for s, rec in enumerate(self.cache.records) for ins in rec["instructions"]]
@@ -105,7 +112,7 @@ class GroundingDataset(Dataset):
 class GraspDataset(Dataset):
     """One item per executed grasp attempt: MGN inputs, the labelled pixel and rotation, and the label."""
 
-    def __init__(self, scene_dir: Path, config: OGRGConfig) -> None:
+    def __init__(self, scene_dir: ScenesDirs, config: OGRGConfig) -> None:
         size = config.mgn.image_size
         self.cache = _SceneCache(scene_files(scene_dir), size)
         self.items = []
@@ -165,9 +172,9 @@ def _config(preset: str, image_size: int | None, reference_head: bool = False) -
     return dataclasses.replace(config, reference_head=True) if reference_head else config
 
 
-def train_grounding(scene_dir: Path, preset: str, cfg, export: Path | None = None, image_size: int | None = None,
-                    freeze_text: bool = False, init: Path | None = None, reference_weight: float = 0.0,
-                    flip_augment: bool = False):
+def train_grounding(scene_dir: ScenesDirs, preset: str, cfg: TrainConfig, export: Path | None = None,
+                    image_size: int | None = None, freeze_text: bool = False, init: Path | None = None,
+                    reference_weight: float = 0.0, flip_augment: bool = False) -> TrainResult:
     """Train OGRG-RGA on collected scenes; ``export`` writes the final model as a checkpoint file.
 
     ``init``: start from the tensors of this checkpoint that fit (the rest as a fresh model has them).
@@ -194,7 +201,7 @@ def train_grounding(scene_dir: Path, preset: str, cfg, export: Path | None = Non
     return result
 
 
-def train_mgn(scene_dir: Path, preset: str, cfg, export: Path | None = None, image_size: int | None = None):
+def train_mgn(scene_dir: ScenesDirs, preset: str, cfg: TrainConfig, export: Path | None = None) -> TrainResult:
     """Train the MGN on the executed grasp attempts of collected scenes."""
     from ogrg_robot.model.checkpoint import save_checkpoint
     from ogrg_robot.model.mgn import MGN
@@ -226,7 +233,7 @@ def export_run(run_dir: Path, out: Path, mask_threshold: float | None = None) ->
     folder = checkpoint_dir(run_dir)
     if not (folder / STATE_JSON).is_file():
         raise OgrgError(f"no training checkpoint in {run_dir}: pass the --out folder of an `ogrg train` run "
-                        "that has written one (`ogrg train` writes one every 200 steps)")
+                        "that has written one (every --checkpoint-every steps, 200 by default)")
     state = json.loads((folder / STATE_JSON).read_text())
     if not state.get("model_config"):
         raise OgrgError(f"the checkpoint in {run_dir} does not record its model's config; it cannot be exported")
@@ -235,12 +242,15 @@ def export_run(run_dir: Path, out: Path, mask_threshold: float | None = None) ->
         config = with_mask_threshold(config, mask_threshold)
     with safe_open(str(folder / WEIGHTS_FILE), framework="pt") as f:
         is_mgn = all(key.startswith(("trunk.", "grasp_net.")) for key in f.keys())
-    model = MGN(config.mgn, load_pretrained=False) if is_mgn else OGRG(config, load_pretrained=True)
-    pretrained_text = None if is_mgn else {k: v.clone() for k, v in model.text.state_dict().items()}
-    load_weights(model, folder / WEIGHTS_FILE)
-    if pretrained_text is not None and all(torch.equal(v, pretrained_text[k])
-                                           for k, v in model.text.state_dict().items()):
-        model.text.requires_grad_(False)  # trained with --freeze-text: the file need not copy it
-    part = "mgn" if is_mgn else "ogrg"
-    save_checkpoint(out, config, **{part: model.eval()})
-    return part, int(state["step"])
+    if is_mgn:
+        mgn = MGN(config.mgn, load_pretrained=False)
+        load_weights(mgn, folder / WEIGHTS_FILE)
+        save_checkpoint(out, config, mgn=mgn.eval())
+        return "mgn", int(state["step"])
+    ogrg = OGRG(config, load_pretrained=True)
+    pretrained_text = {k: v.clone() for k, v in ogrg.text.state_dict().items()}
+    load_weights(ogrg, folder / WEIGHTS_FILE)
+    if all(torch.equal(v, pretrained_text[k]) for k, v in ogrg.text.state_dict().items()):
+        ogrg.text.requires_grad_(False)  # trained with --freeze-text: the file need not copy it
+    save_checkpoint(out, config, ogrg=ogrg.eval())
+    return "ogrg", int(state["step"])

@@ -20,7 +20,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from scipy.special import expit  # a sigmoid that does not overflow on large logits
@@ -29,6 +29,9 @@ from ogrg_robot.errors import OgrgError
 from ogrg_robot.grasp.codec import PEAK_THRESHOLD, QUALITY_SIGMA_PX, decode_peaks, encode_grasp_maps
 from ogrg_robot.grasp.metrics import RgsScores
 from ogrg_robot.train.ocid import OcidVlg, rect_to_input
+
+if TYPE_CHECKING:
+    from torch.utils.data import Dataset
 
 TARGET_KEYS = ("mask", "quality", "sin2", "cos2", "width", "valid")
 CHECKPOINT_NAME = "ogrg-rgs.safetensors"
@@ -44,7 +47,7 @@ class RgsDataConfig:
     with_ground_truth: bool = False  # also return the original-size mask and rectangles (evaluation)
 
     @classmethod
-    def for_model(cls, config, **changes) -> "RgsDataConfig":
+    def for_model(cls, config, **changes) -> RgsDataConfig:
         return cls(image_size=config.image_size, max_tokens=config.max_tokens,
                    width_scale_px=config.width_scale_px, **changes)
 
@@ -221,11 +224,12 @@ def train_rgs(
     model, config = build_rgs_model(preset, image_size, init=init, load_pretrained=load_pretrained,
                                     visual_weights=visual_weights, text_weights=text_weights)
     ocid = OcidVlg(data_root, "train", version)
-    dataset = RgsDataset(ocid, RgsDataConfig.for_model(config), load_tokenizer(config.text))
+    samples = RgsDataset(ocid, RgsDataConfig.for_model(config), load_tokenizer(config.text))
+    dataset = cast("Dataset[Any]", samples)  # a map-style dataset: __len__ and __getitem__
     if limit is not None:
         import torch.utils.data
 
-        dataset = torch.utils.data.Subset(dataset, range(min(limit, len(dataset))))
+        dataset = torch.utils.data.Subset(dataset, range(min(limit, len(samples))))
     result = train(model, RgsLoss(config.use_depth), dataset, cfg, collate_fn=collate_rgs,
                    model_config=config.to_dict())
     path = None
@@ -285,7 +289,7 @@ def evaluate_model(model, config, ocid: OcidVlg, *, batch_size: int = 8, workers
     model = model.to(device).eval()
     dataset = RgsDataset(ocid, RgsDataConfig.for_model(config, with_ground_truth=True), load_tokenizer(config.text))
     indices = list(range(len(dataset) if limit is None else min(limit, len(dataset))))
-    shard = Subset(dataset, indices[info.rank :: info.world_size])
+    shard: Subset[Any] = Subset(cast("Dataset[Any]", dataset), indices[info.rank :: info.world_size])
     loader = DataLoader(shard, batch_size=batch_size, shuffle=False, num_workers=workers, collate_fn=collate_rgs)
     ours, reference = RgsScores(), RgsScores(reference_angle_test=True)
     per_sample: list[dict] = []

@@ -1,0 +1,45 @@
+"""`ogrg collect`: simulated visual-language-grasp triplets for RGA training and evaluation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ogrg_robot.errors import OgrgError
+
+
+def collect(
+    out: Annotated[Path, typer.Option("--out", help="Folder for scene_NNNNNN.npz files (resumable: existing ones "
+                                                    "are kept).")],
+    scenes: Annotated[int, typer.Option(help="Number of scenes in the whole data set (all shards).")] = 1000,
+    seed: Annotated[int, typer.Option(help="Data set seed; a scene is a pure function of (seed, index).")] = 0,
+    grasps_per_scene: Annotated[int, typer.Option(help="Executed grasp attempts per scene (single-pixel "
+                                                       "labels).")] = 4,
+    backgrounds: Annotated[str, typer.Option(help="train or heldout background textures.")] = "train",
+    workers: Annotated[int, typer.Option(help="Worker processes.")] = 1,
+    shard: Annotated[str, typer.Option(help="i/n: collect only scenes with index % n == i.")] = "0/1",
+    instructions_per_kind: Annotated[int, typer.Option(
+        help="Instructions generated per kind (abs, rel, attr_cls, attr_base) per scene.")] = 1,
+    protocol_share: Annotated[float, typer.Option(
+        help="Share of scenes laid out as the grasp protocol: three identical instances among distractors.")] = 0.0,
+    repeated_target_share: Annotated[float, typer.Option(
+        help="Share of spatial instructions that name one of a repeated object's instances where the scene has "
+             "one (0: whichever object the generator picks, with no extra random draw).")] = 0.8,
+) -> None:
+    """Collect simulated visual-language-grasp triplets for RGA training and evaluation."""
+    from ogrg_robot.sim.collect import CollectConfig, parse_shard
+    from ogrg_robot.sim.collect import collect as run_collect
+
+    if backgrounds not in ("train", "heldout"):
+        raise OgrgError(f"--backgrounds takes train or heldout, got '{backgrounds}'")
+    for name, share in (("protocol-share", protocol_share), ("repeated-target-share", repeated_target_share)):
+        if not 0.0 <= share <= 1.0:
+            raise OgrgError(f"--{name} is a fraction from 0 to 1, got {share}")
+    config = CollectConfig(out_dir=out, scenes=scenes, seed=seed, grasps_per_scene=grasps_per_scene,
+                           backgrounds=backgrounds, workers=workers, shard=parse_shard(shard),
+                           instructions_per_kind=instructions_per_kind, protocol_share=protocol_share,
+                           repeated_target_share=repeated_target_share)
+    written = run_collect(config)
+    typer.echo(f"wrote {written} scenes to {out}")

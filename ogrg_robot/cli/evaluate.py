@@ -1,0 +1,146 @@
+"""`ogrg eval`: the simulated grasp protocols, grounding oIoU on collected scenes, or RGS on OCID-VLG."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from ogrg_robot.cli.options import (
+    MGN_PICK,
+    REGION_RULE,
+    AllRegions,
+    Checkpoint,
+    GraspName,
+    GrounderName,
+    MaskThreshold,
+    MgnCheckpoint,
+    MgnPick,
+    RegionRule,
+    Relations,
+    Task,
+    Views,
+    inference_config,
+)
+from ogrg_robot.errors import OgrgError
+from ogrg_robot.model.inference_config import InferenceConfig
+
+if TYPE_CHECKING:
+    from ogrg_robot.loop import Services
+    from ogrg_robot.rig import Rig
+
+PROTOCOLS = ("paper", "mixed", "grounding")
+
+
+@dataclass(frozen=True)
+class EvalRequest:
+    """Everything `ogrg eval` was asked to do."""
+
+    protocol: str  # PROTOCOLS
+    cases: int
+    seed: int
+    scenes: Path | None  # grounding: collected test scenes; rgs: the OCID-VLG root
+    task: str
+    grounder: str
+    grasp: str
+    checkpoint: Path | None
+    mgn_checkpoint: Path | None
+    inference: InferenceConfig
+    workers: int  # grasp protocols: processes, one simulated rig each
+    json_out: Path | None
+
+
+def default_workers() -> int:
+    return min(2, os.cpu_count() or 1)  # 2 halves the time on two cores; each rig is ~1 GB
+
+
+def evaluate(
+    protocol: Annotated[str, typer.Option(help="paper (the paper's grasp table), mixed, or grounding.")] = "paper",
+    cases: Annotated[int, typer.Option(help="Grasp cases (split evenly over the protocol's settings).")] = 1600,
+    seed: Annotated[int, typer.Option(help="Evaluation seed (scenes differ from the training seeds).")] = 1000,
+    scenes: Annotated[Path | None, typer.Option(
+        "--scenes", "--data", help="grounding: collected test scenes; --task rgs: the OCID-VLG root.")] = None,
+    task: Task = "rga",
+    grounder: GrounderName = "auto",
+    grasp: GraspName = "auto",
+    checkpoint: Checkpoint = None,
+    mgn_checkpoint: MgnCheckpoint = None,
+    views: Views = None,
+    relations: Relations = None,
+    all_regions: AllRegions = False,
+    region_rule: RegionRule = REGION_RULE,
+    mask_threshold: MaskThreshold = None,
+    mgn_pick: MgnPick = MGN_PICK,
+    workers: Annotated[int | None, typer.Option(
+        help="Grasp protocols: processes, one simulated rig each (default: 2, or 1 on a one-core machine). They run "
+             "the same cases; with a network a few can end differently, as its float sums change with the threads "
+             "each process gets.")] = None,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Also write the results as JSON.")] = None,
+) -> None:
+    """Evaluate on the simulated rig (grasp success per setting, grounding oIoU per kind), or RGS on OCID-VLG."""
+    request = EvalRequest(
+        protocol=protocol, cases=cases, seed=seed, scenes=scenes, task=task, grounder=grounder, grasp=grasp,
+        checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
+        inference=inference_config(views=views, relations=relations, all_regions=all_regions,
+                                   region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick),
+        workers=default_workers() if workers is None else workers, json_out=json_out)
+    raise typer.Exit(run_eval_command(request))
+
+
+def run_eval_command(request: EvalRequest) -> int:
+    """What `ogrg eval` does; returns the exit code."""
+    if request.protocol not in PROTOCOLS:
+        raise OgrgError(f"unknown protocol '{request.protocol}'; choose one of {', '.join(PROTOCOLS)}")
+    if request.task == "rgs":
+        if request.scenes is None or request.checkpoint is None:
+            raise OgrgError("--task rgs needs --scenes OCID_VLG_ROOT and --checkpoint RGS.safetensors")
+        from ogrg_robot.cli.rgs import rgs_eval_command
+
+        return rgs_eval_command(request.checkpoint, request.scenes, out_json=request.json_out)
+    if request.protocol == "grounding":
+        return _eval_grounding(request)
+    return _eval_grasp(request)
+
+
+def _eval_grounding(request: EvalRequest) -> int:
+    from ogrg_robot import evaluate as ev
+    from ogrg_robot import services as svc
+
+    if request.scenes is None:
+        raise OgrgError("--protocol grounding needs --scenes DIR (collect one with `ogrg collect`)")
+    model = svc.make_grounder("model", None, request.checkpoint, request.task, inference=request.inference)
+    scores = ev.eval_grounding(model, request.scenes)
+    typer.echo(ev.grounding_table({model.name: scores.oiou}))
+    typer.echo("named object picked: " + ", ".join(f"{k} {v:.1f}%" for k, v in scores.named.items()))
+    if request.json_out:
+        request.json_out.write_text(scores.to_json())
+    return 0
+
+
+def services_factory(request: EvalRequest) -> Callable[[Rig], Services]:
+    """What builds the services of each case's rig: a partial of ``build_services``, so that worker processes
+    can build their own."""
+    import functools
+
+    from ogrg_robot import services as svc
+
+    return functools.partial(svc.build_services, choice=svc.resolve_choice(request.grounder, request.grasp,
+                                                                           request.task),
+                             checkpoint=request.checkpoint, mgn_checkpoint=request.mgn_checkpoint,
+                             inference=request.inference)
+
+
+def _eval_grasp(request: EvalRequest) -> int:
+    from ogrg_robot import evaluate as ev
+
+    report = ev.eval_grasp(services_factory(request), protocol=request.protocol, cases=request.cases,
+                           seed=request.seed, workers=request.workers)
+    typer.echo(f"method: {report.method}")
+    typer.echo(report.table())
+    if request.json_out:
+        request.json_out.write_text(report.to_json())
+    return 0

@@ -1,0 +1,211 @@
+"""`ogrg train`: OGRG-RGA and the MGN on collected scenes, OGRG-RGS on OCID-VLG; DDP under torchrun.
+
+Every default comes from ``ogrg_robot.train.defaults`` (per task and preset family), and the help below is
+written from that table. Several GPUs or machines: launch under torchrun, e.g.
+
+    torchrun --nproc_per_node=8 $(which ogrg) train --task rgs --data /data/OCID-VLG --preset paper
+
+Only rank 0 prints and writes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, TypeVar
+
+import typer
+
+from ogrg_robot.cli.options import DataDir
+from ogrg_robot.errors import OgrgError
+from ogrg_robot.train.defaults import describe, short_float
+
+if TYPE_CHECKING:
+    from ogrg_robot.train.engine import TrainConfig
+
+RGS_VERSION = "multiple"  # the refer/<version> folder of OCID-VLG
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class TrainRequest:
+    """Everything `ogrg train` was asked to do; None: the default of the task and preset (train.defaults)."""
+
+    task: str  # rga, mgn or rgs
+    data: list[Path]
+    preset: str
+    out: Path | None  # None: <data dir>/runs/<task>-<preset>
+    steps: int | None
+    epochs: int | None
+    batch_size: int | None
+    lr: float | None
+    weight_decay: float | None
+    poly_power: float | None
+    workers: int | None
+    checkpoint_every: int | None
+    seed: int
+    image_size: int | None
+    threads: int | None
+    resume: bool
+    export: Path | None  # rga, mgn
+    init: Path | None  # rga, rgs
+    freeze_text: bool  # rga
+    reference_loss: float  # rga
+    flip_augment: bool  # rga
+    version: str | None  # rgs
+    visual_weights: Path | None  # rgs
+    text_weights: Path | None  # rgs
+    data_dir: Path | None
+
+
+def train(
+    task: Annotated[str, typer.Option(help="rga (OGRG grounding), mgn (grasp affordances) or rgs (OCID-VLG).")],
+    data: Annotated[list[Path], typer.Option(
+        "--data", help="rga/mgn: collected scenes (ogrg collect; repeat for several folders); rgs: the OCID-VLG "
+                       "root (holds refer/<version>/...).")],
+    preset: Annotated[str, typer.Option(help="Model preset: tiny or paper, optionally with -nodepth, -unidirectional, "
+                                             "-db or -nopos (e.g. tiny-nodepth).")] = "tiny",
+    out: Annotated[Path | None, typer.Option(
+        "--out", help="Run folder: resumable checkpoints and the training log (rgs also writes "
+                      "ogrg-rgs.safetensors there). Default: <data dir>/runs/<task>-<preset>.")] = None,
+    steps: Annotated[int | None, typer.Option(help="Optimizer steps (overrides --epochs).")] = None,
+    epochs: Annotated[int | None, typer.Option(help=f"Epochs. Default: {describe('epochs')}.")] = None,
+    batch_size: Annotated[int | None, typer.Option(
+        help=f"Per process (per GPU under torchrun). Default: {describe('batch_size')}.")] = None,
+    lr: Annotated[float | None, typer.Option(
+        help=f"AdamW learning rate, decayed polynomially. Default: {describe('lr')}.")] = None,
+    weight_decay: Annotated[float | None, typer.Option(
+        help=f"AdamW weight decay. Default: {describe('weight_decay')}.")] = None,
+    poly_power: Annotated[float | None, typer.Option(
+        help=f"Power of the polynomial decay. Default: {describe('poly_power')}.")] = None,
+    workers: Annotated[int | None, typer.Option(
+        help=f"Data loader worker processes per process. Default: {describe('workers')}.")] = None,
+    checkpoint_every: Annotated[int | None, typer.Option(
+        help=f"Steps between resumable checkpoints. Default: {describe('checkpoint_every')}.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the data order and the random ops of each step.")] = 0,
+    image_size: Annotated[int | None, typer.Option(
+        help="rga/rgs: input size (a multiple of 32). Default: the preset's (416 paper, 224 tiny).")] = None,
+    threads: Annotated[int | None, typer.Option(help="CPU threads for torch (default: torch's).")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue from OUT/checkpoint.")] = False,
+    export: Annotated[Path | None, typer.Option(
+        help="rga/mgn: also write the final model as a checkpoint file.")] = None,
+    init: Annotated[Path | None, typer.Option(
+        "--init", help="rga: start from the tensors of this checkpoint that fit; rgs: from this RGS checkpoint, or "
+                       "an RGA one to fine-tune.")] = None,
+    freeze_text: Annotated[bool, typer.Option("--freeze-text", help="rga: keep the pretrained BERT fixed.")] = False,
+    reference_loss: Annotated[float, typer.Option(
+        help="rga: weight of an auxiliary loss grounding Rel instructions' reference object (0: off, as the "
+             "paper).")] = 0.0,
+    flip_augment: Annotated[bool, typer.Option(
+        "--flip-augment", help="rga: draw each sample mirrored and/or upside down at random, the instruction's "
+                               "sides swapped to match.")] = False,
+    version: Annotated[str | None, typer.Option(
+        help=f"rgs: the refer/<version> folder of OCID-VLG. Default: {RGS_VERSION}.")] = None,
+    visual_weights: Annotated[Path | None, typer.Option(
+        help="rgs: a local timm Swin checkpoint for the visual backbone.")] = None,
+    text_weights: Annotated[Path | None, typer.Option(
+        help="rgs: a local transformers BERT folder for the text encoder.")] = None,
+    data_dir: DataDir = None,
+) -> None:
+    """Train OGRG-RGA, the MGN, or OGRG-RGS; runs under torchrun for several processes (DDP)."""
+    request = TrainRequest(
+        task=task, data=data, preset=preset, out=out, steps=steps, epochs=epochs, batch_size=batch_size, lr=lr,
+        weight_decay=weight_decay, poly_power=poly_power, workers=workers, checkpoint_every=checkpoint_every,
+        seed=seed, image_size=image_size, threads=threads, resume=resume, export=export, init=init,
+        freeze_text=freeze_text, reference_loss=reference_loss, flip_augment=flip_augment, version=version,
+        visual_weights=visual_weights, text_weights=text_weights, data_dir=data_dir)
+    raise typer.Exit(run_training(request))
+
+
+def _refuse_options_of_other_tasks(request: TrainRequest) -> None:
+    given = {"--export": request.export is not None, "--init": request.init is not None,
+             "--image-size": request.image_size is not None, "--freeze-text": request.freeze_text,
+             "--reference-loss": request.reference_loss != 0.0, "--flip-augment": request.flip_augment,
+             "--version": request.version is not None, "--visual-weights": request.visual_weights is not None,
+             "--text-weights": request.text_weights is not None}
+    tasks = {"--export": ("rga", "mgn"), "--init": ("rga", "rgs"), "--image-size": ("rga", "rgs"),
+             "--freeze-text": ("rga",), "--reference-loss": ("rga",), "--flip-augment": ("rga",),
+             "--version": ("rgs",), "--visual-weights": ("rgs",), "--text-weights": ("rgs",)}
+    for flag, is_given in given.items():
+        if is_given and request.task not in tasks[flag]:
+            raise OgrgError(f"{flag} is for --task {' or '.join(tasks[flag])}, not {request.task}")
+    for flag, value in (("--steps", request.steps), ("--epochs", request.epochs), ("--batch-size", request.batch_size),
+                        ("--checkpoint-every", request.checkpoint_every), ("--lr", request.lr)):
+        if value is not None and value <= 0:
+            raise OgrgError(f"{flag} must be positive, got {short_float(value)}")
+    if request.task == "rgs" and len(request.data) != 1:
+        raise OgrgError("--task rgs trains on one OCID-VLG root: give --data once")
+
+
+def _or(value: T | None, default: T) -> T:
+    return default if value is None else value
+
+
+def _echo(text: str) -> None:
+    from ogrg_robot.train.engine import dist_info
+
+    if dist_info().is_main:
+        typer.echo(text)
+
+
+def run_training(request: TrainRequest) -> int:
+    """What `ogrg train` does; returns the exit code."""
+    from ogrg_robot import paths
+    from ogrg_robot.train.defaults import defaults_for
+    from ogrg_robot.train.engine import TrainConfig, shutdown_distributed
+
+    d = defaults_for(request.task, request.preset)
+    _refuse_options_of_other_tasks(request)
+    if request.threads:
+        import torch
+
+        torch.set_num_threads(request.threads)
+    out = request.out or paths.data_dir(request.data_dir) / "runs" / f"{request.task}-{request.preset}"
+    cfg = TrainConfig(
+        out_dir=out, epochs=_or(request.epochs, d.epochs), steps=request.steps,
+        batch_size=_or(request.batch_size, d.batch_size), lr=_or(request.lr, d.lr),
+        weight_decay=_or(request.weight_decay, d.weight_decay), poly_power=_or(request.poly_power, d.poly_power),
+        workers=_or(request.workers, d.workers), seed=request.seed, resume=request.resume,
+        checkpoint_every=_or(request.checkpoint_every, d.checkpoint_every), log_interval=d.log_interval,
+        max_grad_norm=d.max_grad_norm)
+    try:
+        if request.task == "rgs":
+            _train_rgs(request, cfg)
+        else:
+            _train_rga_or_mgn(request, cfg)
+    finally:
+        shutdown_distributed()
+    return 0
+
+
+def _train_rga_or_mgn(request: TrainRequest, cfg: TrainConfig) -> None:
+    from ogrg_robot.train.rga import train_grounding, train_mgn
+
+    if request.task == "rga":
+        result = train_grounding(request.data, request.preset, cfg, export=request.export,
+                                 image_size=request.image_size, freeze_text=request.freeze_text, init=request.init,
+                                 reference_weight=request.reference_loss, flip_augment=request.flip_augment)
+    else:
+        result = train_mgn(request.data, request.preset, cfg, export=request.export)
+    _echo(f"trained {result.step} steps in {result.seconds:.0f} s; final loss {result.final_loss}")
+    if request.export:
+        _echo(f"exported {request.export}")
+
+
+def _train_rgs(request: TrainRequest, cfg: TrainConfig) -> None:
+    from ogrg_robot.train.rgs import train_rgs
+
+    if request.preset.startswith("paper") and request.init is None and not (
+            request.visual_weights and request.text_weights):
+        _echo("note: the paper preset starts from random Swin-B / bert-base weights unless --visual-weights "
+              "and --text-weights give local pretrained ones (nothing is downloaded)")
+    outcome = train_rgs(request.data[0], cfg, preset=request.preset, version=request.version or RGS_VERSION,
+                        image_size=request.image_size, init=request.init,
+                        visual_weights=str(request.visual_weights) if request.visual_weights else None,
+                        text_weights=str(request.text_weights) if request.text_weights else None)
+    r = outcome.result
+    loss = f"; last loss {r.final_loss:.4f}" if r.final_loss is not None else ""
+    _echo(f"trained to step {r.step} ({r.epochs_done:.2f} epochs) on {r.world_size} process(es) in {r.seconds:.0f} s"
+          f"{loss}")
+    if outcome.checkpoint is not None:
+        _echo(f"checkpoint: {outcome.checkpoint}  (resume state: {cfg.out_dir / 'checkpoint'})")

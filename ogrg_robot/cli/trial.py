@@ -1,0 +1,209 @@
+"""`ogrg trial`: open the rig, build the services, run one trial, label it, print the verdict.
+
+The command layer's side of a trial: it reads the rig's calibration and opens the ledger (``calibration``
+and ``trials`` are used here, never by the core) and hands both down.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from ogrg_robot.cli.options import (
+    MGN_PICK,
+    REGION_RULE,
+    AllRegions,
+    Checkpoint,
+    DataDir,
+    GraspName,
+    GrounderName,
+    MaskThreshold,
+    MgnCheckpoint,
+    MgnPick,
+    RegionRule,
+    Relations,
+    Task,
+    Views,
+    inference_config,
+    warn,
+    yes_no,
+)
+from ogrg_robot.errors import OgrgError
+from ogrg_robot.model.inference_config import InferenceConfig
+
+if TYPE_CHECKING:
+    from ogrg_robot.loop import Services
+    from ogrg_robot.rig import Rig, RigConfig
+    from ogrg_robot.services import Choice
+    from ogrg_robot.sim.spec import SceneSpec
+    from trials.ledger import Ledger
+
+
+@dataclass(frozen=True)
+class TrialRequest:
+    """Everything `ogrg trial` was asked to do."""
+
+    instruction: str
+    rig: str  # "sim" or a rig TOML file
+    scene: str  # simulated rig: "demo" or "random"
+    seed: int  # simulated rig: the scene's seed
+    task: str
+    grounder: str
+    grasp: str
+    checkpoint: Path | None
+    mgn_checkpoint: Path | None
+    inference: InferenceConfig
+    dry_run: bool
+    assume_yes: bool
+    view: bool
+    operator: str
+    grounded: bool | None  # real rigs: the labels given on the command line
+    grasped: bool | None
+    data_dir: Path | None
+
+
+def trial(
+    instruction: Annotated[str, typer.Option(
+        "--instruction", "-i", help='What to pick, e.g. "pass the mustard bottle below the sponge".')],
+    rig: Annotated[str, typer.Option(
+        "--rig", help="'sim' for the built-in simulated Panda, or a rig TOML file.")] = "sim",
+    scene: Annotated[str, typer.Option(
+        help="Simulated rig only: 'demo' (mustard bottles and a sponge) or 'random'.")] = "demo",
+    seed: Annotated[int, typer.Option(help="Simulated rig only: scene seed.")] = 0,
+    task: Task = "rga",
+    grounder: GrounderName = "auto",
+    grasp: GraspName = "auto",
+    checkpoint: Checkpoint = None,
+    mgn_checkpoint: MgnCheckpoint = None,
+    views: Views = None,
+    relations: Relations = None,
+    all_regions: AllRegions = False,
+    region_rule: RegionRule = REGION_RULE,
+    mask_threshold: MaskThreshold = None,
+    mgn_pick: MgnPick = MGN_PICK,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Perceive, ground, plan and record; do not move.")] = False,
+    yes: Annotated[bool, typer.Option(
+        "--yes", "-y", help="Real rigs: skip the confirmation before the first motion.")] = False,
+    view: Annotated[bool, typer.Option("--view", help="Also stream to a live rerun viewer.")] = False,
+    operator: Annotated[str, typer.Option(help="Who runs the trial (for the ledger).")] = "",
+    grounded: Annotated[str | None, typer.Option(
+        help="Real rigs: label 'was the right object targeted?' (yes/no).")] = None,
+    grasped: Annotated[str | None, typer.Option(help="Real rigs: label 'was it grasped?' (yes/no).")] = None,
+    data_dir: DataDir = None,
+) -> None:
+    """Run one perceive -> ground -> grasp -> verify trial and record it (the inference options as `ogrg eval`'s)."""
+    request = TrialRequest(
+        instruction=instruction, rig=rig, scene=scene, seed=seed, task=task, grounder=grounder, grasp=grasp,
+        checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
+        inference=inference_config(views=views, relations=relations, all_regions=all_regions,
+                                   region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick),
+        dry_run=dry_run, assume_yes=yes, view=view, operator=operator, grounded=yes_no(grounded, "grounded"),
+        grasped=yes_no(grasped, "grasped"), data_dir=data_dir)
+    raise typer.Exit(run_trial_command(request))
+
+
+def sim_scene(scene: str, seed: int) -> SceneSpec:
+    from ogrg_robot.sim import scenes
+
+    if scene == "demo":
+        return scenes.demo_scene()
+    if scene == "random":
+        import numpy as np
+
+        return scenes.random_scene(np.random.default_rng(seed), n_objects=5, duplicates=True)
+    raise OgrgError(f"unknown scene '{scene}'; choose demo or random")
+
+
+def open_trial_rig(config: RigConfig, scene: str, seed: int) -> Rig:
+    """The rig of ``config`` with its calibrated camera pose; a simulated one with ``scene`` (seeded by ``seed``)."""
+    from calibration.file import calibrated_pose
+    from ogrg_robot.rig import open_rig
+
+    calibration = calibrated_pose(config, warn=warn)
+    if config.is_real:
+        return open_rig(config, calibration=calibration, warn=warn)
+    return open_rig(config, calibration=calibration, warn=warn, seed=seed, scene=sim_scene(scene, seed))
+
+
+def trial_services(rig: Rig, choice: Choice, request: TrialRequest, ledger: Ledger, data_root: Path) -> Services:
+    """The loop's services for one recorded trial: ``build_services`` with the ledger and a recorder."""
+    from ogrg_robot import paths
+    from ogrg_robot import services as svc
+    from ogrg_robot.assets import panda_urdf_path
+    from ogrg_robot.motion.kinematics import ArmKinematics
+    from ogrg_robot.record import TrialRecorder
+
+    kinematics = ArmKinematics()
+    recordings = paths.recordings_dir(data_root)
+
+    def recorder_factory(trial_id: str, metadata: dict) -> TrialRecorder:
+        return TrialRecorder(recordings / f"{trial_id}.rrd", trial_id, metadata, urdf_path=panda_urdf_path(),
+                             fk=kinematics.fk, spawn_viewer=request.view)
+
+    return svc.build_services(rig, choice, checkpoint=request.checkpoint, mgn_checkpoint=request.mgn_checkpoint,
+                              inference=request.inference, kinematics=kinematics, ledger=ledger,
+                              recorder_factory=recorder_factory,
+                              confirm=None if request.assume_yes else confirm_motion, operator=request.operator)
+
+
+def confirm_motion(question: str) -> bool:
+    if not sys.stdin.isatty():
+        raise OgrgError("a real trial needs a confirmation before the first motion and there is no terminal: "
+                        "pass --yes if someone is watching the robot with the stop button in hand")
+    return typer.confirm(question, default=False)
+
+
+def label_real_trial(ledger: Ledger, trial_id: str, grounded: bool | None, grasped: bool | None) -> None:
+    if (grounded is None or grasped is None) and sys.stdin.isatty():
+        if grounded is None:
+            grounded = typer.confirm("Was the right object targeted?")
+        if grasped is None:
+            grasped = typer.confirm("Was it grasped?")
+    if grounded is None and grasped is None:
+        typer.echo(f"label it later: ogrg trials label {trial_id} --grounded yes|no --grasped yes|no")
+        return
+    ledger.label(trial_id, grounded=grounded, grasped=grasped)
+
+
+def describe_rig(config: RigConfig) -> str:
+    return "simulated Panda with a soft gripper" if not config.is_real else f"real rig from {config.source}"
+
+
+def run_trial_command(request: TrialRequest) -> int:
+    """What `ogrg trial` does; returns the exit code (0: the trial is done)."""
+    from ogrg_robot import paths
+    from ogrg_robot import services as svc
+    from ogrg_robot.loop import method_name, run_trial
+    from ogrg_robot.rig import load_config
+    from trials.ledger import Ledger
+
+    if not request.instruction.strip():
+        raise OgrgError('the instruction is empty: say which object to pick, e.g. --instruction "pass the red cup"')
+    config = load_config(request.rig)
+    choice = svc.resolve_choice(request.grounder, request.grasp, request.task, simulated=not config.is_real)
+    root = paths.data_dir(request.data_dir)
+    rig = open_trial_rig(config, request.scene, request.seed)
+    try:
+        ledger = Ledger(paths.ledger_path(root))
+        services = trial_services(rig, choice, request, ledger, root)
+        typer.echo(f"rig: {rig.name} ({describe_rig(rig.config)}); method: {method_name(services)}")
+        if rig.is_real:
+            typer.echo(f"speed scale {rig.config.speed_scale:.2f}; workspace {rig.config.workspace.lo} .. "
+                       f"{rig.config.workspace.hi} m" + ("; DRY RUN: no motion" if request.dry_run else ""))
+        outcome = run_trial(rig, services, request.instruction, dry_run=request.dry_run,
+                            scene_id=f"{request.scene}:{request.seed}")
+        if rig.truth is not None and outcome.target is not None:
+            names = {o.instance_id: o.name for o in rig.truth.objects()}
+            typer.echo(f"grounded: {names.get(outcome.target, outcome.target)} (instance {outcome.target})")
+    finally:
+        rig.close()
+    typer.echo(outcome.summary)
+    if outcome.recording_path:
+        typer.echo(f"recording: {outcome.recording_path}  (replay: ogrg replay {outcome.trial_id})")
+    if rig.is_real and outcome.status == "done" and not request.dry_run:
+        label_real_trial(ledger, outcome.trial_id, request.grounded, request.grasped)
+    return 0 if outcome.status == "done" else 1
