@@ -53,6 +53,7 @@ def test_board_on_the_simulated_hand_is_seen_at_its_true_pose(rig):
         assert np.allclose(board.T_base_board(), kin.frame_pose(q, "panda_hand") @ board.T_link_board, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_calibrate_recovers_the_simulated_camera_pose(tmp_path):
     out = tmp_path / "sim.toml"
     run = run_calibration("sim", poses=6, out=out, verify=1, camera_size=SIZE, log=lambda m: None)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import pytest
 import torch
 
 from ogrg_robot.model.checkpoint import load_ogrg, read_checkpoint, save_checkpoint
@@ -11,6 +12,7 @@ from ogrg_robot.model.config import resolve_config
 from ogrg_robot.model.ogrg import OGRG
 
 
+@pytest.mark.slow
 def test_frozen_text_checkpoint_is_small_and_round_trips(tmp_path):
     torch.manual_seed(0)
     config = dataclasses.replace(resolve_config("tiny", "rga"), image_size=64)

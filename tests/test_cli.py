@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 OGRG = str(Path(sys.executable).parent / "ogrg")
 
 
@@ -23,6 +25,7 @@ def test_help_lists_the_commands(tmp_path):
         assert command in proc.stdout
 
 
+@pytest.mark.slow
 def test_readme_trial_grasps_the_right_bottle_and_is_recorded(tmp_path):
     proc = run("trial", "--instruction", "pass the mustard bottle below the sponge", data_dir=tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -36,6 +39,7 @@ def test_readme_trial_grasps_the_right_bottle_and_is_recorded(tmp_path):
     assert replay.returncode == 0 and "grasp_success" in replay.stdout
 
 
+@pytest.mark.slow
 def test_bad_input_gives_one_line_errors(tmp_path):
     for args, words in [
         (("trial", "--instruction", ""), "instruction is empty"),
@@ -55,6 +59,7 @@ def test_bad_input_gives_one_line_errors(tmp_path):
         assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
 
 
+@pytest.mark.slow
 def test_unknown_option_values_give_one_line_errors(tmp_path):
     for args, words in [
         (("eval", "--views", "sideways"), "unknown --views 'sideways'; choose one of none, mirror, flips"),
@@ -127,6 +132,7 @@ def test_train_help_states_the_defaults_each_task_trains_with(tmp_path, monkeypa
     assert (cfg.epochs, cfg.batch_size, cfg.lr) == (30, 8, 1e-3)
 
 
+@pytest.mark.slow
 def test_an_eval_rows_inference_options_reproduce_in_a_trial(tmp_path, monkeypatch):
     """The flags of an evaluation row, given to `ogrg trial`, give its mask and grasp on the same frame."""
     import numpy as np

@@ -29,6 +29,7 @@ def _objects(data) -> list[SceneObject]:
     return [SceneObject(o["instance_id"], o["name"], tuple(o["position"])) for o in json.loads(str(data["objects"]))]
 
 
+@pytest.mark.slow
 def test_collection_writes_triplets_with_labels(collected):
     frame, data = load_scene_frame(scene_path(collected, 0))
     assert frame.rgb.shape == (240, 320, 3) and frame.depth.shape == (240, 320)
@@ -79,6 +80,7 @@ def test_protocol_scenes_need_the_spatial_words(tmp_path):
             assert language.resolve(ins["text"], objects) == ins["target"], ins["text"]
 
 
+@pytest.mark.slow
 def test_collection_and_evaluation_draw_backgrounds_from_their_side_of_the_split(collected, tmp_path):
     """The split in ogrg_robot.sim.textures, as `ogrg collect --backgrounds` and `ogrg eval`'s seen/unseen use it."""
     from ogrg_robot.evaluate import PAPER_SETTINGS, paper_case
@@ -201,6 +203,7 @@ def test_grasp_report_rates():
     assert json.loads(report.to_json())["overall_grounding"] == pytest.approx(100.0 * 4 / 6)
 
 
+@pytest.mark.slow
 def test_a_few_training_steps_lower_the_grounding_and_mgn_losses(collected, tmp_path):
     import torch
 
@@ -248,6 +251,7 @@ def test_a_few_training_steps_lower_the_grounding_and_mgn_losses(collected, tmp_
                                   load_predictor(tmp_path / "m.safetensors").affordances(frame, grounding.mask))
 
 
+@pytest.mark.slow
 def test_torchrun_two_processes_train_the_mgn(collected, tmp_path):
     torchrun = Path(sys.executable).parent / "torchrun"
     ogrg = Path(sys.executable).parent / "ogrg"
@@ -261,6 +265,7 @@ def test_torchrun_two_processes_train_the_mgn(collected, tmp_path):
     assert (tmp_path / "ddp" / "checkpoint" / "model.safetensors").is_file()
 
 
+@pytest.mark.slow
 def test_a_protocol_case_with_three_big_boxes_draws_distractors_that_fit():
     """Case 986 of the default 1600 (three tissue boxes, a cracker box among 7) did not fit at the first draw."""
     from ogrg_robot.evaluate import paper_case
@@ -270,6 +275,7 @@ def test_a_protocol_case_with_three_big_boxes_draws_distractors_that_fit():
     assert case.setting == "seen/7-obj/rel" and len(names) == 7 and names.count("tissue_box") == 3
 
 
+@pytest.mark.slow
 def test_the_reference_loss_trains_a_reference_output_that_inference_ignores(collected, tmp_path):
     import torch
 
@@ -306,6 +312,7 @@ def test_the_reference_loss_trains_a_reference_output_that_inference_ignores(col
     assert grounder.ground(frame, "pick up the red cup").mask.shape == frame.depth.shape
 
 
+@pytest.mark.slow
 def test_two_worker_processes_give_the_same_grasp_report_as_one():
     """With the oracle and the geometric grasp (no network whose float sums vary with threads), exactly the same."""
     import functools
@@ -327,8 +334,8 @@ def test_flip_augmentation_draws_each_view_with_its_flipped_words_and_masks(coll
 
     from ogrg_robot.model.backbones import load_tokenizer
     from ogrg_robot.model.config import preset_config
-    from ogrg_robot.model.views import flipped_instruction
     from ogrg_robot.model.preprocess import tokenize
+    from ogrg_robot.model.views import flipped_instruction
     from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
     from ogrg_robot.train.rga import GroundingDataset
 

@@ -68,6 +68,7 @@ class MotionWatch:
         return state
 
 
+@pytest.mark.slow
 def test_chained_trajectory_reaches_each_target(arm):
     q0 = arm.joint_state().q
     q1, q2 = q0 + STEP_A, q0 + STEP_B
@@ -81,6 +82,7 @@ def test_chained_trajectory_reaches_each_target(arm):
     assert all(b.timestamp >= a.timestamp for a, b in zip(result.states, result.states[1:]))
 
 
+@pytest.mark.slow
 def test_speed_scale_caps_the_joint_speed(sim):
     # A plan for full speed on an arm capped at 15%: its path shape differs a little from
     # the slower move franky makes, hence the wider path tolerance here.
@@ -99,6 +101,7 @@ def test_speed_scale_caps_the_joint_speed(sim):
         arm.disconnect()
 
 
+@pytest.mark.slow
 def test_reported_pose_agrees_with_pinocchio(arm):
     """franky's end-effector poses against our forward kinematics, at several configurations.
 
@@ -198,6 +201,7 @@ def test_trajectory_from_a_stale_state_is_refused(arm):
         arm.follow(stale)
 
 
+@pytest.mark.slow
 def test_recover_on_a_healthy_arm_changes_nothing_and_the_arm_still_moves(arm):
     _wait_until_still(arm)
     q0 = arm.joint_state().q
@@ -220,6 +224,7 @@ def test_an_arm_that_does_not_recover_is_a_driver_error():
         arm.recover()
 
 
+@pytest.mark.slow
 def test_stop_brings_a_moving_arm_to_rest(arm):
     q0 = arm.joint_state().q
     goal = q0 + 2 * STEP_A
@@ -246,6 +251,7 @@ def test_stop_brings_a_moving_arm_to_rest(arm):
     assert np.abs(q_stopped - q0).max() > 0.05 and np.abs(q_stopped - goal).max() > 0.1
 
 
+@pytest.mark.slow
 def test_server_gone_mid_motion_is_a_clear_driver_error():
     with FrankySim() as own:
         arm = FrankyArm.from_config(FrankyArmConfig(host=own.host, model="fr3", speed_scale=0.1, realtime="ignore"))
@@ -295,6 +301,7 @@ def test_bad_arm_sections_are_refused(section, message):
         FrankyArm.from_config(parse_config(FrankyArmConfig, section, "[arm]", also_allowed=("driver",)))
 
 
+@pytest.mark.slow
 def test_franka_hand_opens_closes_and_tells_empty_from_holding(sim):
     hand = FrankaHand.from_config(FrankaHandConfig(host=sim.host, speed=0.1, force=20.0))
     with hand:

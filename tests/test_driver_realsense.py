@@ -133,6 +133,7 @@ def test_capture_returns_a_frame_newer_than_the_call(software):
         cam.disconnect()
 
 
+@pytest.mark.slow
 def test_frames_that_stop_give_a_clear_timeout(camera, software):
     camera.capture()
     software.stop_streaming()  # the cable is pulled

@@ -9,9 +9,9 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from ogrg_robot import language
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.perception import SceneObject
-from ogrg_robot import language
 from ogrg_robot.sim import catalog, scenes
 from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
 
@@ -281,6 +281,7 @@ def test_random_scene_is_deterministic_per_seed():
     assert a != c
 
 
+@pytest.mark.slow
 def test_random_scene_places_objects_apart_inside_the_workspace_with_room_for_fingers():
     for index in range(60):
         rng = np.random.default_rng(index)

@@ -189,6 +189,7 @@ def _rows(path: Path) -> list[sqlite3.Row]:
         return conn.execute("SELECT * FROM trials").fetchall()
 
 
+@pytest.mark.slow
 def test_sigint_in_the_middle_of_a_motion_leaves_an_aborted_row_and_a_valid_recording(tmp_path):
     """A real trial in its own process gets a real SIGINT during 'descend' (an operator's Ctrl-C)."""
     from ogrg_robot import record as R

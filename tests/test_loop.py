@@ -62,6 +62,7 @@ def test_demo_trial_grasps_the_bottle_below_the_sponge(demo_rig, tmp_path):
     assert summarize(row["recording_path"]).metadata["table_z"] == demo_rig.config.workspace.table_z
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", [0, 1, 2])
 def test_mixed_protocol_cases_succeed_end_to_end(index):
     """The first cases of the README's oracle benchmark (`ogrg eval --protocol mixed --seed 1000`)."""

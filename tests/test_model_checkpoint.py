@@ -32,6 +32,7 @@ def saved(tmp_path_factory):
     return path, config, model, mgn
 
 
+@pytest.mark.slow
 def test_round_trip_gives_identical_outputs(saved):
     path, config, model, mgn = saved
     assert path.suffix == ".safetensors" and path.with_suffix(".json").is_file()

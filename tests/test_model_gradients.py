@@ -29,6 +29,7 @@ def _without_gradient(module):
 
 @pytest.mark.parametrize("name,task", [("tiny", "rga"), ("tiny", "rgs"), ("tiny-db", "rga"), ("tiny-db", "rgs"),
                                        ("tiny-unidirectional", "rga"), ("tiny-nodepth", "rgs")])
+@pytest.mark.slow
 def test_every_trainable_part_gets_a_gradient(name, task):
     torch.manual_seed(0)
     config = preset_config(name, task, image_size=64)

@@ -13,6 +13,7 @@ def _millions(table: str, row: str) -> float:
     return float(match.group(1))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task", ["rga", "rgs"])
 def test_paper_preset_is_about_240m_parameters(task):
     table = model_info("paper", task)
@@ -23,6 +24,7 @@ def test_paper_preset_is_about_240m_parameters(task):
     assert 85 < _millions(table, "visual") < 90 and 105 < _millions(table, "language") < 112
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("preset", ["tiny", "tiny-db", "paper"])
 def test_the_parts_count_every_parameter_of_the_built_models_once(preset):
     """Counted independently, over the whole models' parameters: a part left out or counted twice shows."""
@@ -39,6 +41,7 @@ def test_the_parts_count_every_parameter_of_the_built_models_once(preset):
     assert info.params["mgn"] == sum(p.numel() for p in mgn.parameters())
 
 
+@pytest.mark.slow
 def test_parts_and_macs_are_counted():
     info = measure("tiny")
     assert set(info.params) == {"visual", "language", "depth", "aligners", "head", "mgn"}
@@ -50,5 +53,6 @@ def test_parts_and_macs_are_counted():
     assert nodepth.macs["ogrg"] < info.macs["ogrg"]
 
 
+@pytest.mark.slow
 def test_paper_costs_more_than_tiny():
     assert measure("paper").macs["ogrg"] > 20 * measure("tiny").macs["ogrg"]

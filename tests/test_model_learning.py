@@ -56,6 +56,7 @@ def one_thread():
     torch.set_num_threads(n)
 
 
+@pytest.mark.slow
 def test_tiny_overfits_eight_grounding_samples(one_thread):
     torch.manual_seed(int(os.environ.get("OGRG_TEST_SEED", "0")))
     config = preset_config("tiny", "rga", image_size=S)

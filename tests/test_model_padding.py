@@ -22,6 +22,7 @@ def _perturb_gates(model):
 
 @pytest.mark.parametrize("name,task", [("tiny", "rga"), ("tiny", "rgs"), ("tiny-unidirectional", "rga"),
                                        ("tiny-db", "rgs")])
+@pytest.mark.slow
 def test_padding_tokens_do_not_change_the_output(name, task):
     torch.manual_seed(0)
     config = preset_config(name, task, image_size=64)

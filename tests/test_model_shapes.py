@@ -27,6 +27,7 @@ def _check(config, batch=2):
     return model
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task", ["rga", "rgs"])
 @pytest.mark.parametrize("ablation", ABLATIONS)
 def test_tiny_outputs(task, ablation):
@@ -36,6 +37,7 @@ def test_tiny_outputs(task, ablation):
     assert model.config.max_tokens == (20 if task == "rgs" else 25)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task", ["rga", "rgs"])
 @pytest.mark.parametrize("ablation", ["", "-unidirectional", "-db", "-nodepth"])
 def test_paper_widths_outputs(task, ablation):
@@ -80,6 +82,7 @@ def test_unknown_names_are_refused(name):
         preset_config(name)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task", ["rga", "rgs"])
 @pytest.mark.parametrize("ablation", ["", "-unidirectional", "-db", "-nodepth"])
 def test_images_shared_by_several_texts_give_the_outputs_of_repeated_images(task, ablation):

@@ -25,6 +25,7 @@ def fixture_root(tmp_path_factory):
     return root, summary
 
 
+@pytest.mark.slow
 def test_fixture_is_in_the_published_layout_and_says_it_is_simulated(fixture_root):
     root, summary = fixture_root
     assert summary.renderer == "sim"  # the simulated rig rendered it
@@ -41,6 +42,7 @@ def test_fixture_is_in_the_published_layout_and_says_it_is_simulated(fixture_roo
     assert summary.grasp_labels == "executed" and sum(summary.counts.values()) >= 3
 
 
+@pytest.mark.slow
 def test_loader_reads_images_depth_masks_and_grasps(fixture_root):
     root, _ = fixture_root
     ds = OcidVlg(root, "train")

@@ -122,6 +122,7 @@ def _ledger_rows(data_dir: Path) -> list[dict]:
     return Ledger(paths.ledger_path(data_dir)).rows()
 
 
+@pytest.mark.slow
 def test_dry_run_perceives_grounds_and_plans_without_moving(trial, modbus):
     run, arm, data_dir, _ = trial
     arm.connect()
@@ -138,6 +139,7 @@ def test_dry_run_perceives_grounds_and_plans_without_moving(trial, modbus):
     assert row["status"] == "done" and row["rig"] == RIG_NAME
 
 
+@pytest.mark.slow
 def test_trial_with_motion_runs_the_pick_and_records_the_operators_labels(trial, modbus):
     run, arm, data_dir, config = trial
     result = run("--yes", "--grounded", "yes", "--grasped", "no")
@@ -177,6 +179,7 @@ def _watch_the_lift(monkeypatch) -> threading.Event:
     return lifting
 
 
+@pytest.mark.slow
 def test_arm_controller_gone_mid_pick_aborts_the_trial_and_keeps_the_grip(tmp_path, recorded, modbus, monkeypatch):
     from ogrg_robot.errors import DriverError
 

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 
+from ogrg_robot.cli.rgs import rgs_eval_command, rgs_fixture_command
 from ogrg_robot.grasp.codec import decode_grasp_maps
 from ogrg_robot.grasp.metrics import jaccard_hit, mask_iou
 from ogrg_robot.model.config import DepthConfig, SwinConfig, TextConfig, preset_config
@@ -23,13 +24,11 @@ from ogrg_robot.train.ocid import OcidVlg, rect_to_frame
 from ogrg_robot.train.rgs import (
     RgsDataConfig,
     RgsDataset,
-    collate_rgs,
     eval_rgs,
     predict_sample,
     rgs_table,
     train_rgs,
 )
-from ogrg_robot.cli.rgs import rgs_eval_command, rgs_fixture_command
 
 torch.set_num_threads(1)
 
@@ -65,6 +64,7 @@ def tokenizer():
     return load_tokenizer(toy_config().text)
 
 
+@pytest.mark.slow
 def test_targets_decode_back_to_the_ground_truth(fixture_root, tokenizer):
     ocid = OcidVlg(fixture_root, "train")
     ds = RgsDataset(ocid, RgsDataConfig(image_size=224, max_tokens=20), tokenizer)
@@ -95,6 +95,7 @@ def test_the_evaluation_decode_scores_perfect_maps_as_correct(fixture_root, toke
         assert jaccard_hit([r for r, _ in grasps], sample.grasps, 1)
 
 
+@pytest.mark.slow
 def test_train_then_evaluate_writes_a_loadable_checkpoint_and_the_table(fixture_root, tmp_path, capsys):
     cfg = TrainConfig(out_dir=tmp_path / "run", steps=2, batch_size=2, lr=1e-3, progress=False, checkpoint_every=None)
     outcome = train_rgs(fixture_root, cfg, preset=toy_config(), load_pretrained=False)
@@ -137,6 +138,7 @@ def test_rgs_fine_tunes_from_an_rga_checkpoint(tmp_path):
             assert torch.equal(model.state_dict()[name], value), name
 
 
+@pytest.mark.slow
 def test_rgs_from_a_frozen_text_rga_checkpoint_keeps_the_pretrained_text_encoder_frozen(tmp_path):
     """The shipped RGA file omits its frozen MiniLM: fine-tuning must reload it, not start from random text."""
     from ogrg_robot.model.backbones import TextEncoder
@@ -175,6 +177,7 @@ DDP_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_torchrun_two_processes_run_an_rgs_training_step_on_cpu(fixture_root, tmp_path):
     script = tmp_path / "ddp_rgs.py"
     script.write_text(DDP_SCRIPT.format(tests=str(Path(__file__).parent)))

@@ -63,6 +63,7 @@ def _rig_file(tmp_path, *, arm_host: str, modbus_port: int, camera: str, calibra
     return str(path)
 
 
+@pytest.mark.slow
 def test_a_working_rig_reads_every_device_and_moves_nothing(tmp_path, sim, modbus):
     modbus.set_coil(2, True)  # the gripper is closed ...
     modbus.set_input(1, True)  # ... on something

@@ -21,6 +21,7 @@ def test_shipped_checkpoints_are_small_and_describe_their_model():
     assert read_checkpoint(services.SHIPPED_RGS)[0].task == "rgs"
 
 
+@pytest.mark.slow
 def test_rgs_trial_takes_its_grasp_from_the_shipped_rgs_maps_on_the_simulated_rig():
     rig = open_rig(sim_config(), scene=scenes.demo_scene())
     try:
@@ -31,6 +32,7 @@ def test_rgs_trial_takes_its_grasp_from_the_shipped_rgs_maps_on_the_simulated_ri
         rig.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("instruction", ["pass the sponge", "pick up the green sponge", scenes.DEMO_INSTRUCTION])
 def test_shipped_model_grounds_and_grasps_the_named_object_in_the_demo_scene(instruction):
     rig = open_rig(sim_config(), scene=scenes.demo_scene())

@@ -414,6 +414,7 @@ def test_simulated_panda_agrees_with_the_pinocchio_kinematics(sim_world):
         np.testing.assert_allclose(np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3), T[:3, :3], atol=1e-5)
 
 
+@pytest.mark.slow
 def test_hiding_the_arm_out_of_view_leaves_every_pixel_unchanged(sim_world):
     """The camera skips the arm's links whose boxes lie outside the view (half of a render's time):
     over random arm poses, some with the arm in view, the image, depth and ids are those of a full render."""

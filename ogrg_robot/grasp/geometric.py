@@ -85,7 +85,7 @@ class GeometricGraspPredictor:
         else:  # turn a little, or slide along the object, away from a neighbour; 10 degrees ~ 1.5 cm
             starts = self._starts_along(frame, mask, pts, start, minor)
             costs = {(t, s): abs(t) / math.radians(10) + abs(s) / 0.015 for t in ELONGATED_TURN for s in starts}
-            options = [(t, starts[s]) for t, s in sorted(costs, key=costs.get)]
+            options = [(t, starts[s]) for t, s in sorted(costs, key=costs.__getitem__)]
         candidates = [g for t, p in options if (g := self._grasp_along(frame, mask, obj, p, base_angle + t))]
         if not candidates:
             return None
@@ -99,6 +99,8 @@ class GeometricGraspPredictor:
                       minor: np.ndarray) -> dict[float, np.ndarray]:
         """Shift (m) -> the mask pixel that far from ``start`` along the object's axis (0 -> ``start``)."""
         depth = _surface_depth(frame.depth, mask, int(start[0]), int(start[1]))
+        if depth is None:
+            return {0.0: start}
         px_per_m = frame.intrinsics.fx / depth
         major = np.array([minor[1], -minor[0]])
         starts = {0.0: start}
@@ -117,6 +119,8 @@ class GeometricGraspPredictor:
         depth), so the object's sides that the camera sees in perspective do not widen it.
         """
         depth = _surface_depth(frame.depth, mask, int(start[0]), int(start[1]))
+        if depth is None:
+            return None
         probe = PixelGrasp(u=float(start[0]), v=float(start[1]), angle=angle, width=self.max_width, depth=depth)
         T = grasp_pose_in_base(probe, frame.intrinsics, frame.T_base_camera, table_z=self.table_z)
         closing, along_dir, centre = T[:2, 1], T[:2, 0], T[:2, 3]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -40,7 +40,7 @@ VERBS = (
 SHORT_VERBS = ("pick {} up", "hand {} to me", "give {} to me")  # only around a short phrase
 
 
-def _pick(rng: np.random.Generator, options: Sequence):
+def _pick(rng: np.random.Generator, options: Sequence[Any]) -> Any:
     return options[int(rng.integers(len(options)))]
 
 
@@ -96,6 +96,7 @@ CELL_WORDS_COL = {"left": ("left",), "center": ("center", "middle"), "right": ("
 
 def _cell_phrase(cell: Cell, noun_words: str, rng) -> str:
     if cell.col is None:
+        assert cell.row is not None, "a cell names a row, a column or both"
         if cell.row != "middle" and rng.random() < 0.5:
             return f"the {noun_words} at the {cell.row} of the workspace"
         return f"the {noun_words} in the {_pick(rng, CELL_WORDS_ROW[cell.row])} row"
@@ -107,6 +108,7 @@ def _cell_phrase(cell: Cell, noun_words: str, rng) -> str:
         pos = _pick(rng, ("center", "middle", "middle center"))
         return _pick(rng, (f"the {noun_words} in the {pos} of the workspace", f"the {noun_words} at the {pos}",
                            f"the {pos} {noun_words}"))
+    assert cell.row is not None and cell.col is not None
     row = _pick(rng, CELL_WORDS_ROW[cell.row])
     col = _pick(rng, CELL_WORDS_COL[cell.col])
     pos = f"{row} {col}"
@@ -160,7 +162,7 @@ def _abs_phrase(target: SceneObject, objects: Sequence[SceneObject], rng, worksp
     if not options:
         return None
     # Cells, extremes and rows/columns in about 5 : 3.5 : 1.5.
-    groups = {
+    groups: dict[str, list[Cell | Extreme]] = {
         "cell": [w for w in options if isinstance(w, Cell) and w.row and w.col],
         "extreme": [w for w in options if isinstance(w, Extreme)],
         "line": [w for w in options if isinstance(w, Cell) and not (w.row and w.col)],

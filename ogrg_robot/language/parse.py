@@ -156,7 +156,8 @@ def _position(spans: list[_Span]) -> Cell | Extreme | None:
         return Extreme(extremes[0])
     if len(rows) > 1 or len(cols) > 1 or centres > 2 or (rowword and colword):
         raise bad
-    row, col = (rows or [None])[0], (cols or [None])[0]
+    row: str | None = rows[0] if rows else None
+    col: str | None = cols[0] if cols else None
     if rowword:
         if col is not None or (row is None) == (centres == 0) or centres > 1:
             raise bad
