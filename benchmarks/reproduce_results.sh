@@ -140,14 +140,14 @@ $G --region-rule mass --json runs/eval-grounding-geo-mass.json
 $G --views mirror --json runs/eval-grounding-geo-mirror.json
 $G --views none --json runs/eval-grounding-geo-none.json
 $G --all-regions --json runs/eval-grounding-geo-all.json
-# the rows below ran with the network's own relations (the earlier default); docs/results.md has the first of them,
+# the rows below use the network's own relations; docs/results.md has the first of them,
 # docs/experiments.md the others, measured on an earlier collection of test-spatial, which the same command no longer writes
 $G --relations network --json runs/eval-grounding-shipped-mean.json
 $G --relations network --region-rule mass --json runs/eval-grounding-shipped-flips.json   # the region holding the most probability
-$G --relations network --views mirror --json runs/eval-grounding-shipped-mirror.json   # the shipped inference before (two views)
+$G --relations network --views mirror --json runs/eval-grounding-shipped-mirror.json   # two views
 $G --relations network --views none --json runs/eval-grounding-shipped-nomirror.json
 $G --relations network --all-regions --json runs/eval-grounding-shipped-all-flips.json
-# the same weights as shipped two versions ago (threshold 0.5, one view)
+# the stage-4 weights at threshold 0.5 with one view
 $G --relations network --checkpoint runs/export/tiny-pos-rga-17k.safetensors --views none --region-rule mass \
   --json runs/eval-grounding-tiny-pos-rga-17k.json
 # the no-depth ablation with the same data, steps and inference; stage 5, tried and not shipped
@@ -163,7 +163,7 @@ $P --cases 1600 --grounder model --json runs/eval-paper-shipped-geometric.json  
 $P --cases 1600 --grounder model --relations network --json runs/eval-paper-shipped-checked.json
 $P --cases 1600 --grounder model --relations network --region-rule mass --json runs/eval-paper-shipped-mass.json
 $P --cases 1600 --grounder model --relations network --region-rule mass --mgn-pick argmax --json runs/eval-paper-shipped-argmax-flips.json
-# the inference shipped before (two views, region by mass, argmax)
+# two views, region by mass, the argmax pick
 $P --cases 1600 --grounder model --relations network --views mirror --region-rule mass --mgn-pick argmax --json runs/eval-paper-shipped-w2.json
 # the MGN pick and the views on other cases (validation seed 2000, region by mass as measured then): checked against
 # argmax, flips against mirror; then the shipped inference (region by mean)

@@ -364,5 +364,6 @@ def calibrated_pose(
         T_base_camera=np.array(cal.T_base_camera, dtype=float),
         width=None if k is None else k.width,
         height=None if k is None else k.height,
+        intrinsics=k,
         source=cal.path,
     )

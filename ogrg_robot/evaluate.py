@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from ogrg_robot.language import Instruction
     from ogrg_robot.loop import Services
     from ogrg_robot.perception import Grounder, SceneObject
-    from ogrg_robot.rig import Rig
+    from ogrg_robot.rig import Rig, RigConfig
     from ogrg_robot.sim.rig import SimRig
     from ogrg_robot.sim.spec import SceneSpec
 
@@ -122,8 +122,10 @@ def mixed_cases(cases: int, seed: int) -> list[Case]:
 
 
 def eval_grasp(make_services: MakeServices, protocol: str = "paper", cases: int = 1600, seed: int = 0,
-               progress: bool = True, workers: int = 1) -> GraspReport:
+               progress: bool = True, workers: int = 1, rig_config: RigConfig | None = None) -> GraspReport:
     """Run every case once on a simulated rig; ``make_services(rig)`` builds the loop's services.
+
+    ``rig_config``: a simulated rig's file (its camera, for instance); default the built-in simulated rig.
 
     ``workers`` > 1 runs the cases in that many processes, one rig each (``make_services`` must then
     pickle, e.g. a functools.partial of a module-level function). They run the same cases; with a network
@@ -139,7 +141,7 @@ def eval_grasp(make_services: MakeServices, protocol: str = "paper", cases: int 
     bar = tqdm(total=len(all_cases), desc=f"eval {protocol}", unit="case", disable=not progress)
     by_index: dict[int, CaseResult] = {}
     if workers == 1 or len(all_cases) <= 10:
-        rig = open_eval_rig()
+        rig = open_eval_rig(rig_config)
         try:
             method, by_index = _run_cases(seed, all_cases, rig, make_services(rig), on_case=lambda: bar.update(1))
         finally:
@@ -149,7 +151,7 @@ def eval_grasp(make_services: MakeServices, protocol: str = "paper", cases: int 
 
         chunks = [all_cases[i : i + 10] for i in range(0, len(all_cases), 10)]
         with multiprocessing.get_context("spawn").Pool(workers, _init_case_worker,
-                                                       (make_services, seed, workers)) as pool:
+                                                       (make_services, seed, workers, rig_config)) as pool:
             for chunk, (method, done) in zip(chunks, pool.imap(_run_chunk_in_worker, chunks)):
                 by_index.update(done)
                 bar.update(len(chunk))
@@ -159,13 +161,17 @@ def eval_grasp(make_services: MakeServices, protocol: str = "paper", cases: int 
     return report
 
 
-def open_eval_rig() -> SimRig:
-    """The simulated rig the grasp protocols run on."""
+def open_eval_rig(config: RigConfig | None = None) -> SimRig:
+    """The simulated rig the grasp protocols run on: ``config``'s (a simulated rig), else the built-in one."""
     from ogrg_robot.rig import open_rig, sim_config
     from ogrg_robot.sim.rig import SimRig
 
-    rig = open_rig(sim_config())
-    assert isinstance(rig, SimRig)  # sim_config() names the simulated rig's driver
+    config = config or sim_config()
+    if config.is_real:
+        raise OgrgError(f"the grasp protocols run in simulation; rig '{config.name}' is a real rig: "
+                        "give a simulated rig's file (driver = \"sim\") or --rig sim")
+    rig = open_rig(config)
+    assert isinstance(rig, SimRig)  # a rig that is not real is the simulated rig's driver
     return rig
 
 
@@ -208,13 +214,13 @@ class _CaseWorker:
 _worker: list[_CaseWorker] = []  # this process's, when it is a worker
 
 
-def _init_case_worker(make_services: MakeServices, seed: int, workers: int) -> None:
+def _init_case_worker(make_services: MakeServices, seed: int, workers: int, rig_config: RigConfig | None) -> None:
     import os
 
     import torch
 
     torch.set_num_threads(max(1, (os.cpu_count() or 1) // workers))  # the workers share the cores
-    rig = open_eval_rig()
+    rig = open_eval_rig(rig_config)
     _worker.append(_CaseWorker(seed, rig, make_services(rig)))
 
 

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from ogrg_robot.canonical import CanonicalView
 from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.grasp.pose import grasp_pose_in_base
 from ogrg_robot.hardware import RGBDFrame
@@ -94,6 +95,7 @@ class Services:
     confirm: Callable[[str], bool] | None = None  # asked once before the first motion of a real trial
     operator: str = ""
     checkpoint_hash: str = ""
+    view: CanonicalView | None = None  # what the models see: the frame re-drawn from this camera (None: as taken)
 
 
 class _Phases:
@@ -170,6 +172,8 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
             recorder.log_instruction(instruction, instruction_kind)
         with phases("perceive"):
             frame = rig.camera.capture()
+            if services.view is not None:
+                frame = services.view.apply(frame)
             if recorder is not None:
                 recorder.log_frame(frame)
         with phases("ground"):

@@ -17,7 +17,7 @@ from typing import Any, Callable, Literal, overload
 import numpy as np
 
 from ogrg_robot.errors import OgrgError
-from ogrg_robot.hardware import Arm, Camera, Gripper
+from ogrg_robot.hardware import Arm, Camera, CameraIntrinsics, Gripper
 from ogrg_robot.perception import SceneTruth
 from ogrg_robot.registry import DriverConfig, load_driver, parse_config
 
@@ -74,13 +74,15 @@ class CameraCalibration:
 
     ``T_base_camera`` (4x4) maps camera-frame points to the robot base frame; ``width`` x
     ``height`` is the image size the calibration was made at (None: not known); ``source``
-    is the file it came from, for messages.
+    is the file it came from, for messages; ``intrinsics``: the camera's, when the calibration
+    recorded them (a simulated twin of the rig uses them).
     """
 
     T_base_camera: np.ndarray
     width: int | None = None
     height: int | None = None
     source: Path | None = None
+    intrinsics: CameraIntrinsics | None = None
 
 
 @dataclass(frozen=True)
@@ -104,6 +106,8 @@ class RigConfig:
     home_q: tuple[float, ...] = PANDA_HOME_Q
     calibration_max_age_days: float = 30.0
     calibration_board: CalibrationBoard = field(default_factory=CalibrationBoard)
+    # A whole-rig driver's own sections of the file (e.g. the simulator's [camera]), parsed by its classes.
+    driver_sections: dict[str, Any] = field(default_factory=dict)
     source: Path | None = None  # the file it was read from
 
     @property
@@ -194,10 +198,15 @@ def load_config(path: str | Path) -> RigConfig:
         raise OgrgError(f"{where}: safety.speed_scale must be in (0, 1], got {safety.speed_scale}")
     devices: dict[str, DeviceSpec | None] = dict.fromkeys(DEVICE_KINDS)
     sections = {"arm": top.arm, "gripper": top.gripper, "camera": top.camera}
+    driver_sections: dict[str, Any] = {}
     if top.driver is not None:
-        given = [f"[{kind}]" for kind, section in sections.items() if section is not None]
+        own: dict[str, type] = getattr(load_driver("rig", top.driver), "file_sections", {})
+        given = [f"[{kind}]" for kind, section in sections.items() if section is not None and kind not in own]
         if given:
-            raise OgrgError(f"{where}: driver = \"{top.driver}\" drives the whole rig; remove {', '.join(given)}")
+            mine = f" (its own: {', '.join(f'[{kind}]' for kind in own)})" if own else ""
+            raise OgrgError(f"{where}: driver = \"{top.driver}\" drives the whole rig; remove {', '.join(given)}{mine}")
+        driver_sections = {kind: parse_config(own[kind], section, f"{where}: [{kind}]")
+                           for kind, section in sections.items() if section is not None}
     else:
         for kind, section in sections.items():
             devices[kind] = _device(kind, section or {}, f"{where}: [{kind}]", safety.speed_scale)
@@ -213,6 +222,7 @@ def load_config(path: str | Path) -> RigConfig:
         home_q=top.home_q,
         calibration_max_age_days=top.calibration_max_age_days,
         calibration_board=parse_config(CalibrationBoard, top.calibration_board, f"{where}: [calibration_board]"),
+        driver_sections=driver_sections,
         source=path,
     )
 

@@ -140,6 +140,7 @@ def build_services(rig: Rig | None, choice: Choice, *, checkpoint: Path | None =
     shipped models and ``inference`` configures both. ``kinematics``: default a new ArmKinematics. The rest is
     the command's bookkeeping, handed to the loop as it is.
     """
+    from ogrg_robot.canonical import CanonicalView
     from ogrg_robot.loop import Services
     from ogrg_robot.motion.kinematics import ArmKinematics
 
@@ -149,4 +150,5 @@ def build_services(rig: Rig | None, choice: Choice, *, checkpoint: Path | None =
     model_file = (checkpoint or shipped_grounder(choice.task)) if choice.grounder == "model" else None
     return Services(grounder=grounder, predictor=predictor, kinematics=kinematics or ArmKinematics(), ledger=ledger,
                     recorder_factory=recorder_factory, confirm=confirm, operator=operator,
-                    checkpoint_hash=file_hash(model_file))
+                    checkpoint_hash=file_hash(model_file),
+                    view=CanonicalView.look_down(table_z) if inference.input_view == "canonical" else None)

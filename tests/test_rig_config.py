@@ -129,8 +129,9 @@ def test_a_bad_calibration_board_is_refused_with_the_file_named(tmp_path):
         load_config(rig_file(tmp_path, RIG + "[calibration_board]\nmarker_length = 0.04\n"))
 
 
-def test_a_whole_rig_driver_takes_no_device_sections(tmp_path):
-    with pytest.raises(OgrgError, match=r'driver = "sim" drives the whole rig; remove \[arm\], \[gripper\], \[camera\]$'):
+def test_a_whole_rig_driver_takes_only_its_own_sections(tmp_path):
+    with pytest.raises(OgrgError, match=r'driver = "sim" drives the whole rig; remove \[arm\], \[gripper\] '
+                                        r'\(its own: \[camera\]\)$'):
         load_config(rig_file(tmp_path, 'driver = "sim"\n' + RIG))
 
 

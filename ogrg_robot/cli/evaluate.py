@@ -11,12 +11,14 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from ogrg_robot.cli.options import (
+    INPUT_VIEW,
     MGN_PICK,
     REGION_RULE,
     AllRegions,
     Checkpoint,
     GraspName,
     GrounderName,
+    InputView,
     MaskThreshold,
     MgnCheckpoint,
     MgnPick,
@@ -52,6 +54,8 @@ class EvalRequest:
     inference: InferenceConfig
     workers: int  # grasp protocols: processes, one simulated rig each
     json_out: Path | None
+    rig: str = "sim"  # grasp protocols: "sim" or a simulated rig's file
+    sim: bool = False  # --rig names a real rig's file: run its simulated twin
 
 
 def default_workers() -> int:
@@ -75,19 +79,26 @@ def evaluate(
     region_rule: RegionRule = REGION_RULE,
     mask_threshold: MaskThreshold = None,
     mgn_pick: MgnPick = MGN_PICK,
+    input_view: InputView = INPUT_VIEW,
     workers: Annotated[int | None, typer.Option(
         help="Grasp protocols: processes, one simulated rig each (default: 2, or 1 on a one-core machine). They run "
              "the same cases; with a network a few can end differently, as its float sums change with the threads "
              "each process gets.")] = None,
     json_out: Annotated[Path | None, typer.Option("--json", help="Also write the results as JSON.")] = None,
+    rig: Annotated[str, typer.Option(
+        help="Grasp protocols: 'sim' (the built-in simulated rig) or a simulated rig's file, e.g. "
+             "rigs/sim-tilted.toml (its camera pose, image and depth noise).")] = "sim",
+    sim: Annotated[bool, typer.Option(
+        "--sim", help="--rig names a real rig's file: evaluate on the simulated rig with its calibrated camera.")] = False,
 ) -> None:
     """Evaluate on the simulated rig (grasp success per setting, grounding oIoU per kind), or RGS on OCID-VLG."""
     request = EvalRequest(
         protocol=protocol, cases=cases, seed=seed, scenes=scenes, task=task, grounder=grounder, grasp=grasp,
         checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
         inference=inference_config(views=views, relations=relations, all_regions=all_regions,
-                                   region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick),
-        workers=default_workers() if workers is None else workers, json_out=json_out)
+                                   region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
+                                   input_view=input_view),
+        workers=default_workers() if workers is None else workers, json_out=json_out, rig=rig, sim=sim)
     raise typer.Exit(run_eval_command(request))
 
 
@@ -136,9 +147,17 @@ def services_factory(request: EvalRequest) -> Callable[[Rig], Services]:
 
 def _eval_grasp(request: EvalRequest) -> int:
     from ogrg_robot import evaluate as ev
+    from ogrg_robot.rig import load_config
 
+    config = load_config(request.rig)
+    if request.sim and config.is_real:
+        from calibration.file import calibrated_pose
+        from ogrg_robot.cli.options import warn
+        from ogrg_robot.sim.rig import sim_twin
+
+        config = sim_twin(config, calibrated_pose(config, warn=warn))
     report = ev.eval_grasp(services_factory(request), protocol=request.protocol, cases=request.cases,
-                           seed=request.seed, workers=request.workers)
+                           seed=request.seed, workers=request.workers, rig_config=config)
     typer.echo(f"method: {report.method}")
     typer.echo(report.table())
     if request.json_out:

@@ -47,6 +47,9 @@ RegionRule = Annotated[str, typer.Option(
     help="Which mask region is kept: mean (the surest on average) or mass (the one holding the most probability).")]
 MaskThreshold = Annotated[float | None, typer.Option(
     help="Mask probability threshold; default: the checkpoint's (0.4 for the shipped grounding model).")]
+InputView = Annotated[str, typer.Option(
+    help="What the models see: canonical (the frame re-drawn from the look-down camera they learned from, through "
+         "depth and the camera's pose; a frame from that camera stays as it is) or camera (the camera's own frame).")]
 MgnPick = Annotated[str, typer.Option(
     help="MGN grasp: checked (the best free grasp on the mask's interior) or argmax (the paper's rule: the best "
          "anywhere on the mask).")]
@@ -54,13 +57,14 @@ MgnPick = Annotated[str, typer.Option(
 # The defaults the commands give these options: the shipped inference's.
 REGION_RULE = DEFAULT_INFERENCE.region_rule
 MGN_PICK = DEFAULT_INFERENCE.mgn_pick
+INPUT_VIEW = DEFAULT_INFERENCE.input_view
 
 
 def inference_config(*, views: str | None, relations: str | None, all_regions: bool, region_rule: str,
-                     mask_threshold: float | None, mgn_pick: str) -> InferenceConfig:
+                     mask_threshold: float | None, mgn_pick: str, input_view: str) -> InferenceConfig:
     """The inference options as one config (an unknown value is refused by name)."""
     return InferenceConfig(views=views, relations=relations, one_region=not all_regions, region_rule=region_rule,
-                           mask_threshold=mask_threshold, mgn_pick=mgn_pick)
+                           mask_threshold=mask_threshold, mgn_pick=mgn_pick, input_view=input_view)
 
 
 def yes_no(value: str | None, name: str) -> bool | None:

@@ -9,10 +9,12 @@ from typing import Annotated
 import typer
 
 from ogrg_robot.cli.options import (
+    INPUT_VIEW,
     MGN_PICK,
     REGION_RULE,
     AllRegions,
     DataDir,
+    InputView,
     MaskThreshold,
     MgnPick,
     RegionRule,
@@ -55,6 +57,7 @@ def replay(
     region_rule: RegionRule = REGION_RULE,
     mask_threshold: MaskThreshold = None,
     mgn_pick: MgnPick = MGN_PICK,
+    input_view: InputView = INPUT_VIEW,
     repair: Annotated[bool, typer.Option(help="Complete a recording whose writer was killed.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
     data_dir: DataDir = None,
@@ -63,7 +66,8 @@ def replay(
     request = ReplayRequest(
         refs=refs, headless=headless, checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint, grasp=grasp,
         inference=inference_config(views=views, relations=relations, all_regions=all_regions,
-                                   region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick),
+                                   region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
+                                   input_view=input_view),
         repair=repair, as_json=json_out, data_dir=data_dir)
     raise typer.Exit(run_replay(request))
 

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from ogrg_robot.cli.options import (
+    INPUT_VIEW,
     MGN_PICK,
     REGION_RULE,
     AllRegions,
@@ -21,6 +22,7 @@ from ogrg_robot.cli.options import (
     DataDir,
     GraspName,
     GrounderName,
+    InputView,
     MaskThreshold,
     MgnCheckpoint,
     MgnPick,
@@ -64,6 +66,7 @@ class TrialRequest:
     grounded: bool | None  # real rigs: the labels given on the command line
     grasped: bool | None
     data_dir: Path | None
+    sim: bool = False  # a real rig's file run in simulation (its calibrated camera pose)
 
 
 def trial(
@@ -85,6 +88,7 @@ def trial(
     region_rule: RegionRule = REGION_RULE,
     mask_threshold: MaskThreshold = None,
     mgn_pick: MgnPick = MGN_PICK,
+    input_view: InputView = INPUT_VIEW,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Perceive, ground, plan and record; do not move.")] = False,
     yes: Annotated[bool, typer.Option(
         "--yes", "-y", help="Real rigs: skip the confirmation before the first motion.")] = False,
@@ -94,15 +98,19 @@ def trial(
         help="Real rigs: label 'was the right object targeted?' (yes/no).")] = None,
     grasped: Annotated[str | None, typer.Option(help="Real rigs: label 'was it grasped?' (yes/no).")] = None,
     data_dir: DataDir = None,
+    sim: Annotated[bool, typer.Option(
+        "--sim", help="Run a real rig's file in simulation: the simulated rig with the camera where its "
+                      "calibration puts it (try a camera placement before the robot).")] = False,
 ) -> None:
     """Run one perceive -> ground -> grasp -> verify trial and record it (the inference options as `ogrg eval`'s)."""
     request = TrialRequest(
         instruction=instruction, rig=rig, scene=scene, seed=seed, task=task, grounder=grounder, grasp=grasp,
         checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
         inference=inference_config(views=views, relations=relations, all_regions=all_regions,
-                                   region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick),
+                                   region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
+                                   input_view=input_view),
         dry_run=dry_run, assume_yes=yes, view=view, operator=operator, grounded=yes_no(grounded, "grounded"),
-        grasped=yes_no(grasped, "grasped"), data_dir=data_dir)
+        grasped=yes_no(grasped, "grasped"), data_dir=data_dir, sim=sim)
     raise typer.Exit(run_trial_command(request))
 
 
@@ -184,6 +192,11 @@ def run_trial_command(request: TrialRequest) -> int:
     if not request.instruction.strip():
         raise OgrgError('the instruction is empty: say which object to pick, e.g. --instruction "pass the red cup"')
     config = load_config(request.rig)
+    if request.sim and config.is_real:
+        from calibration.file import calibrated_pose
+        from ogrg_robot.sim.rig import sim_twin
+
+        config = sim_twin(config, calibrated_pose(config, warn=warn))
     choice = svc.resolve_choice(request.grounder, request.grasp, request.task, simulated=not config.is_real)
     root = paths.data_dir(request.data_dir)
     rig = open_trial_rig(config, request.scene, request.seed)

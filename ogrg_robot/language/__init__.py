@@ -53,3 +53,8 @@ from ogrg_robot.language.query import (
                                        Workspace2D,
 )
 from ogrg_robot.language.spatial import candidates, resolve, scores, where_scores
+
+__all__ = [
+    "DEFAULT_WORKSPACE", "EXAMPLE", "KINDS", "Cell", "Extreme", "Instruction", "Noun", "Query", "Relation", "Workspace2D",
+    "candidates", "describe", "generate", "parse", "resolve", "scores", "where_scores",
+]

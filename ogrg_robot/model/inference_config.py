@@ -11,6 +11,9 @@ neither torch nor the models (the CLI builds the config before loading anything)
     region_rule   how that region is chosen (REGION_RULES)
     mask_threshold  the mask probability threshold; None: the checkpoint's
     mgn_pick      how the MGN's grasp is chosen from its affordances (MGN_PICKS)
+    input_view    what the models see (INPUT_VIEWS): "canonical" re-draws the frame from the look-down
+                  camera they learned from (ogrg_robot.canonical; the frame as is when it already comes
+                  from it), "camera" gives them the camera's own frame
 
 ``views`` and ``relations`` left as None take the default of the loaded model's task (TASK_DEFAULTS):
 an RGS model's grasp maps come from the first view and the whole instruction's run.
@@ -43,6 +46,10 @@ REGION_RULES = ("mean", "mass")
 # nothing on the way down; "argmax": the paper's rule, the best anywhere on the mask.
 MGN_PICKS = ("checked", "argmax")
 
+# "canonical": the frame re-projected into the training camera through depth and T_base_camera (any camera
+# pose); "camera": the frame as the camera took it (the paper's).
+INPUT_VIEWS = ("canonical", "camera")
+
 # The defaults of the options that depend on the model's task: (views, relations).
 TASK_DEFAULTS: dict[str, tuple[str, str]] = {"rga": ("flips", "geometric"), "rgs": ("none", "network")}
 
@@ -62,12 +69,14 @@ class InferenceConfig:
     region_rule: str = "mean"  # REGION_RULES
     mask_threshold: float | None = None  # None: the checkpoint's (0.4 for the shipped grounding model)
     mgn_pick: str = "checked"  # MGN_PICKS
+    input_view: str = "canonical"  # INPUT_VIEWS
 
     def __post_init__(self) -> None:
         _check_choice("views", self.views, VIEWS)
         _check_choice("relations", self.relations, RELATIONS)
         _check_choice("region-rule", self.region_rule, REGION_RULES)
         _check_choice("mgn-pick", self.mgn_pick, MGN_PICKS)
+        _check_choice("input-view", self.input_view, INPUT_VIEWS)
         if self.mask_threshold is not None and not 0.0 < self.mask_threshold < 1.0:
             raise OgrgError(f"--mask-threshold {self.mask_threshold} is not a probability: "
                             "give a value between 0 and 1")

@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
+from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import Camera, CameraIntrinsics, RGBDFrame
 from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
 from ogrg_robot.sim.world import SimWorld
@@ -28,6 +30,65 @@ DEFAULT_POSITION = (0.55, 0.0, 0.75)
 # y in [-0.33, 0.33] on the table, the whole workspace with room for objects at its edge.
 DEFAULT_VFOV_DEG = 36.0
 NEAR, FAR = 0.1, 2.5
+
+
+# A RealSense D435's colour stream: 640x480 with a 69.4 x 42.5 degree field of view.
+D435_SIZE = (640, 480)
+D435_VFOV_DEG = 42.5
+# Active stereo depth noise grows with the square of the distance; a D435 is about 2 mm RMS at 0.75 m.
+STEREO_REFERENCE_M = 0.75
+DEPTH_QUANTUM_M = 0.001  # the D435's depth unit
+EDGE_JUMP_M = 0.02  # a jump this large to a neighbour is a depth edge, where stereo matching fails
+
+
+@dataclass(frozen=True)
+class SimCameraConfig:
+    """``[camera]`` of a simulated rig's file: where the camera is, what it sees, how its depth is noisy.
+
+    The pose is ``T_base_camera`` (a 4x4 matrix, OpenCV axes) or ``position`` and ``look_at``
+    (the image's top towards ``image_up``); without either, the default look-down camera.
+    Intrinsics: ``fx, fy, cx, cy`` when given, else square pixels with ``vfov_deg`` at
+    ``width`` x ``height`` (default: a D435's colour stream). ``depth_noise``: "none",
+    "gaussian" (``depth_noise_m`` standard deviation everywhere) or "stereo" (``depth_noise_m``
+    RMS at 0.75 m, growing with distance squared, quantized to 1 mm, no reading at depth edges).
+    """
+
+    position: tuple[float, float, float] | None = None
+    look_at: tuple[float, float, float] = (0.55, 0.0, 0.0)
+    image_up: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    T_base_camera: tuple[tuple[float, float, float, float], ...] | None = None
+    width: int = D435_SIZE[0]
+    height: int = D435_SIZE[1]
+    vfov_deg: float = D435_VFOV_DEG
+    fx: float | None = None
+    fy: float | None = None
+    cx: float | None = None
+    cy: float | None = None
+    depth_noise: Literal["none", "gaussian", "stereo"] = "none"
+    depth_noise_m: float = 0.002
+    shadows: bool = False
+
+    def __post_init__(self) -> None:
+        if self.T_base_camera is not None and (self.position is not None or len(self.T_base_camera) != 4):
+            raise OgrgError("give T_base_camera (4 rows of 4) or position and look_at, not both")
+        if self.width <= 0 or self.height <= 0 or not 0.0 < self.vfov_deg < 180.0:
+            raise OgrgError(f"width, height and vfov_deg must be positive (vfov below 180), got "
+                             f"{self.width}x{self.height}, {self.vfov_deg}")
+        if self.depth_noise_m < 0:
+            raise OgrgError(f"depth_noise_m must be >= 0, got {self.depth_noise_m}")
+
+    def pose(self) -> np.ndarray:
+        if self.T_base_camera is not None:
+            return np.array(self.T_base_camera, dtype=float)
+        if self.position is not None:
+            return look_at_pose(self.position, self.look_at, self.image_up)
+        return look_down_pose()
+
+    def intrinsics(self) -> CameraIntrinsics:
+        k = intrinsics_from_fov(self.width, self.height, self.vfov_deg)
+        return CameraIntrinsics(fx=self.fx or k.fx, fy=self.fy or self.fx or k.fy,
+                                cx=k.cx if self.cx is None else self.cx, cy=k.cy if self.cy is None else self.cy,
+                                width=self.width, height=self.height)
 
 
 def look_down_pose(position=DEFAULT_POSITION) -> np.ndarray:
@@ -123,6 +184,7 @@ class SimCamera(Camera):
         near: float = NEAR,
         far: float = FAR,
         shadows: bool = False,
+        depth_model: Literal["gaussian", "stereo"] = "gaussian",
     ) -> None:
         self.world = world
         width, height = int(size[0]), int(size[1])
@@ -132,6 +194,15 @@ class SimCamera(Camera):
         self._rng = np.random.default_rng(seed)
         self.near, self.far = float(near), float(far)
         self.shadows = bool(shadows)
+        self.depth_model = depth_model
+
+    @classmethod
+    def from_config(cls, world: SimWorld, config: SimCameraConfig, seed: int = 0) -> SimCamera:
+        noise = 0.0 if config.depth_noise == "none" else config.depth_noise_m
+        model: Literal["gaussian", "stereo"] = "stereo" if config.depth_noise == "stereo" else "gaussian"
+        return cls(world, size=(config.width, config.height), T_base_camera=config.pose(),
+                   intrinsics=config.intrinsics(), depth_noise_std=noise, seed=seed, shadows=config.shadows,
+                   depth_model=model)
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
@@ -219,7 +290,9 @@ class SimCamera(Camera):
     def capture(self) -> RGBDFrame:
         r = self.render()
         depth = r.depth
-        if self.depth_noise_std > 0:
+        if self.depth_noise_std > 0 and self.depth_model == "stereo":
+            depth = stereo_depth(depth, self.depth_noise_std, self._rng)
+        elif self.depth_noise_std > 0:
             depth = (depth + self._rng.normal(0.0, self.depth_noise_std, depth.shape)).astype(np.float32)
         objects = np.asarray(self.world.object_ids(), dtype=np.int32)
         segmentation = np.where(np.isin(r.body, objects), r.body, -1).astype(np.int32)
@@ -227,6 +300,19 @@ class SimCamera(Camera):
             rgb=r.rgb, depth=depth, intrinsics=self._intrinsics, T_base_camera=self.T_base_camera.copy(),
             timestamp=r.timestamp, segmentation=segmentation,
         )
+
+
+def stereo_depth(depth: np.ndarray, rms_at_reference: float, rng: np.random.Generator) -> np.ndarray:
+    """``depth`` as an active stereo camera measures it: noise ~ z^2, 1 mm steps, no reading at depth edges."""
+    z = depth.astype(np.float64)
+    sigma = rms_at_reference * (z / STEREO_REFERENCE_M) ** 2
+    noisy = np.round((z + rng.normal(0.0, 1.0, z.shape) * np.nan_to_num(sigma)) / DEPTH_QUANTUM_M) * DEPTH_QUANTUM_M
+    padded = np.pad(z, 1, mode="edge")
+    jump = np.zeros(z.shape)
+    for dv, du in ((0, 1), (1, 0), (1, 2), (2, 1)):
+        jump = np.fmax(jump, np.abs(padded[dv:dv + z.shape[0], du:du + z.shape[1]] - z))
+    noisy[jump > EDGE_JUMP_M] = np.nan
+    return noisy.astype(np.float32)
 
 
 def covers_workspace(camera: SimCamera, table_z: float = 0.0) -> bool:

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# The shifted-camera table of docs/results.md: the shipped model on the paper's protocol (300 cases, seed 4242)
+# with the simulated camera moved, its image a D435's and its depth noisy, the models seeing the frame re-drawn
+# from the training camera (--input-view canonical, the default) or the camera's own frame (camera).
+# Outputs under runs/shift/ (git-ignored); about 2 minutes a row on 2 idle cores.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OGRG=${OGRG:-.venv/bin/ogrg}
+export HF_HUB_OFFLINE=1
+mkdir -p runs/shift
+for rig in sim rigs/shifts/d435-noise.toml rigs/shifts/high.toml rigs/shifts/tilt15.toml rigs/shifts/tilt30.toml \
+           rigs/sim-tilted.toml rigs/sim-tilted-30.toml; do
+  for view in canonical camera; do
+    [ "$rig" = sim ] && [ $view = camera ] && continue  # the training camera: both views are the same frame
+    name=$(basename "$rig" .toml)-$view
+    [ -f "runs/shift/$name.json" ] && continue  # resumable
+    $OGRG eval --protocol paper --cases 300 --seed 4242 --rig "$rig" --input-view $view --json "runs/shift/$name.json"
+  done
+done

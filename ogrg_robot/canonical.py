@@ -1,0 +1,112 @@
+"""The model's view: any calibrated RGB-D frame re-projected into one virtual look-down camera.
+
+The grounder and the MGN learned from a camera straight above the workspace, whose image
+axes are the base frame's (image top = base +x, image left = base +y). A lab's camera is
+tilted, higher or turned. Through depth and ``T_base_camera`` every pixel is a point in the
+base frame, so the frame can be re-drawn as the look-down camera would have seen it; the
+network, its flipped views and the image-sense words then mean what they meant in training,
+and a grasp found in the re-drawn frame maps back to the base frame through the virtual
+camera's own pose (``grasp_pose_in_base`` with the frame's intrinsics and pose).
+
+What the real camera could not see (behind tall objects) is drawn as the table: depth on
+the table plane, the colour of the nearest seen pixel, no object in the segmentation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
+from ogrg_robot.sim.camera import DEFAULT_POSITION, intrinsics_from_fov, look_down_pose
+
+# Sampling gaps closer than this to a seen pixel are filled from it (a tilted or farther
+# camera leaves a grid of one-pixel holes); larger holes are occlusions, drawn as table.
+GAP_FILL_PX = 2.0
+
+
+@dataclass(frozen=True)
+class CanonicalView:
+    """A virtual camera: ``T_base_view`` (OpenCV convention) and its pinhole ``intrinsics``."""
+
+    T_base_view: np.ndarray
+    intrinsics: CameraIntrinsics
+    table_z: float = 0.0
+
+    @classmethod
+    def look_down(cls, table_z: float = 0.0, size: tuple[int, int] = (320, 240)) -> CanonicalView:
+        """The training camera: straight down over the workspace centre, 0.75 m above the table."""
+        x, y, height = DEFAULT_POSITION
+        return cls(look_down_pose((x, y, table_z + height)), intrinsics_from_fov(*size), table_z)
+
+    def sees_like(self, frame: RGBDFrame, tol_m: float = 1e-4) -> bool:
+        """True when ``frame`` already comes from this camera (same pixels, pose within ``tol_m``)."""
+        k, v = frame.intrinsics, self.intrinsics
+        same_k = np.allclose([k.fx, k.fy, k.cx, k.cy, k.width, k.height], [v.fx, v.fy, v.cx, v.cy, v.width, v.height],
+                             atol=1e-6)
+        return bool(same_k and np.allclose(frame.T_base_camera, self.T_base_view, atol=tol_m))
+
+    def apply(self, frame: RGBDFrame) -> RGBDFrame:
+        """``frame`` as this camera would see it; the frame itself when it already does."""
+        if self.sees_like(frame):
+            return frame
+        return reproject(frame, self.T_base_view, self.intrinsics, self.table_z)
+
+
+def reproject(frame: RGBDFrame, T_base_view: np.ndarray, view: CameraIntrinsics, table_z: float = 0.0) -> RGBDFrame:
+    """Re-draw ``frame`` from a camera at ``T_base_view`` with ``view`` intrinsics (z-buffered point splat)."""
+    from scipy import ndimage
+
+    k = frame.intrinsics
+    vs, us = np.nonzero(np.isfinite(frame.depth) & (frame.depth > 0))
+    z = frame.depth[vs, us].astype(np.float64)
+    p_camera = np.stack([(us - k.cx) / k.fx * z, (vs - k.cy) / k.fy * z, z], axis=1)
+    T_view_camera = np.linalg.inv(T_base_view) @ np.asarray(frame.T_base_camera, dtype=float)
+    p_view = p_camera @ T_view_camera[:3, :3].T + T_view_camera[:3, 3]
+    zv = p_view[:, 2]
+    ahead = zv > 1e-6
+    u2 = np.round(view.fx * p_view[:, 0] / np.where(ahead, zv, 1.0) + view.cx).astype(np.int64)
+    v2 = np.round(view.fy * p_view[:, 1] / np.where(ahead, zv, 1.0) + view.cy).astype(np.int64)
+    keep = ahead & (u2 >= 0) & (u2 < view.width) & (v2 >= 0) & (v2 < view.height)
+    src = np.flatnonzero(keep)
+    target = v2[src] * view.width + u2[src]
+    # Nearest point per target pixel: in order of depth, each pixel's first point.
+    order = np.argsort(zv[src], kind="stable")
+    pixels, first = np.unique(target[order], return_index=True)
+    chosen = src[order[first]]
+
+    h, w = view.height, view.width
+    rows, cols = np.divmod(pixels, w)
+    depth = np.full((h, w), np.nan, dtype=np.float32)
+    depth[rows, cols] = zv[chosen]
+    rgb = np.zeros((h, w, 3), dtype=np.uint8)
+    rgb[rows, cols] = frame.rgb[vs[chosen], us[chosen]]
+    seen = np.zeros((h, w), dtype=bool)
+    seen[rows, cols] = True
+    segmentation = None
+    if frame.segmentation is not None:
+        segmentation = np.full((h, w), -1, dtype=np.int32)
+        segmentation[rows, cols] = frame.segmentation[vs[chosen], us[chosen]]
+
+    if seen.any() and not seen.all():
+        distance, (iy, ix) = ndimage.distance_transform_edt(~seen, return_indices=True)
+        gap = ~seen & (distance <= GAP_FILL_PX)
+        rgb = rgb[iy, ix]  # every unseen pixel takes the nearest seen colour
+        depth = np.where(gap, depth[iy, ix], depth)
+        depth = np.where(np.isnan(depth), _table_depth(T_base_view, view, table_z), depth).astype(np.float32)
+        if segmentation is not None:
+            segmentation = np.where(gap, segmentation[iy, ix], segmentation)
+    return replace(frame, rgb=rgb, depth=depth, intrinsics=view, T_base_camera=np.array(T_base_view, dtype=float),
+                   segmentation=segmentation)
+
+
+def _table_depth(T_base_view: np.ndarray, view: CameraIntrinsics, table_z: float) -> np.ndarray:
+    """Depth (z along the view's axis) of the table plane ``z = table_z`` at every pixel; NaN where it is not ahead."""
+    vv, uu = np.mgrid[0:view.height, 0:view.width].astype(np.float64)
+    rays = np.stack([(uu - view.cx) / view.fx, (vv - view.cy) / view.fy, np.ones_like(uu)], axis=-1)
+    R, t = T_base_view[:3, :3], T_base_view[:3, 3]
+    ray_z = rays @ R[2]  # base-frame z of each ray per unit of view depth
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = (table_z - t[2]) / ray_z
+    return np.where(depth > 0, depth, np.nan)
