@@ -9,7 +9,7 @@ and a grasp found in the re-drawn frame maps back to the base frame through the 
 camera's own pose (``grasp_pose_in_base`` with the frame's intrinsics and pose).
 
 What the real camera could not see (behind tall objects) is drawn as the table: depth on
-the table plane, the colour of the nearest seen pixel, no object in the segmentation.
+the table plane, the colour of the nearest bare table the camera saw, no object in the segmentation.
 """
 
 from __future__ import annotations
@@ -24,6 +24,11 @@ from ogrg_robot.sim.camera import DEFAULT_POSITION, intrinsics_from_fov, look_do
 # Sampling gaps closer than this to a seen pixel are filled from it (a tilted or farther
 # camera leaves a grid of one-pixel holes); larger holes are occlusions, drawn as table.
 GAP_FILL_PX = 2.0
+TABLE_TOLERANCE_M = 0.01
+# A median over this many pixels smooths the re-drawn depth (stereo noise cost 15 points of grasp success;
+# chosen on validation cases, docs/experiments.md).
+MEDIAN_PX = 5
+SURFACE_M = 0.006  # points this close behind a pixel's nearest one are the same surface: averaged  # a seen point this close to the table plane is bare table
 
 
 @dataclass(frozen=True)
@@ -71,17 +76,25 @@ def reproject(frame: RGBDFrame, T_base_view: np.ndarray, view: CameraIntrinsics,
     keep = ahead & (u2 >= 0) & (u2 < view.width) & (v2 >= 0) & (v2 < view.height)
     src = np.flatnonzero(keep)
     target = v2[src] * view.width + u2[src]
-    # Nearest point per target pixel: in order of depth, each pixel's first point.
+    # The nearest point per target pixel (in order of depth, each pixel's first) decides what the pixel shows;
+    # its depth and colour are the mean of the points within SURFACE_M behind it (one surface, less noise).
     order = np.argsort(zv[src], kind="stable")
-    pixels, first = np.unique(target[order], return_index=True)
+    pixels, first, inverse = np.unique(target[order], return_index=True, return_inverse=True)
     chosen = src[order[first]]
+    z_sorted = zv[src[order]]
+    near = z_sorted <= z_sorted[first][inverse] + SURFACE_M
+    count = np.bincount(inverse, weights=near, minlength=len(pixels))
+    z_mean = np.bincount(inverse, weights=np.where(near, z_sorted, 0.0), minlength=len(pixels)) / count
+    colours = frame.rgb[vs[src[order]], us[src[order]]].astype(np.float64)
+    rgb_mean = np.stack([np.bincount(inverse, weights=np.where(near, colours[:, c], 0.0), minlength=len(pixels))
+                         for c in range(3)], axis=1) / count[:, None]
 
     h, w = view.height, view.width
     rows, cols = np.divmod(pixels, w)
     depth = np.full((h, w), np.nan, dtype=np.float32)
-    depth[rows, cols] = zv[chosen]
+    depth[rows, cols] = z_mean
     rgb = np.zeros((h, w, 3), dtype=np.uint8)
-    rgb[rows, cols] = frame.rgb[vs[chosen], us[chosen]]
+    rgb[rows, cols] = np.clip(np.round(rgb_mean), 0, 255).astype(np.uint8)
     seen = np.zeros((h, w), dtype=bool)
     seen[rows, cols] = True
     segmentation = None
@@ -92,11 +105,20 @@ def reproject(frame: RGBDFrame, T_base_view: np.ndarray, view: CameraIntrinsics,
     if seen.any() and not seen.all():
         distance, (iy, ix) = ndimage.distance_transform_edt(~seen, return_indices=True)
         gap = ~seen & (distance <= GAP_FILL_PX)
-        rgb = rgb[iy, ix]  # every unseen pixel takes the nearest seen colour
+        rgb = np.where(gap[..., None], rgb[iy, ix], rgb)
         depth = np.where(gap, depth[iy, ix], depth)
-        depth = np.where(np.isnan(depth), _table_depth(T_base_view, view, table_z), depth).astype(np.float32)
         if segmentation is not None:
             segmentation = np.where(gap, segmentation[iy, ix], segmentation)
+        hole = np.isnan(depth)
+        if hole.any():  # occluded: the table, coloured as the nearest seen bit of table
+            table = _table_depth(T_base_view, view, table_z)
+            depth = np.where(hole, table, depth).astype(np.float32)
+            bare = ~hole & (depth >= table - TABLE_TOLERANCE_M)
+            source = bare if bare.any() else ~hole
+            _, (ty, tx) = ndimage.distance_transform_edt(~source, return_indices=True)
+            rgb = np.where(hole[..., None], rgb[ty, tx], rgb)
+    if MEDIAN_PX > 1:  # sensor noise off the surfaces: a median keeps the objects' edges where they are
+        depth = ndimage.median_filter(depth, size=MEDIAN_PX, mode="nearest").astype(np.float32)
     return replace(frame, rgb=rgb, depth=depth, intrinsics=view, T_base_camera=np.array(T_base_view, dtype=float),
                    segmentation=segmentation)
 

@@ -159,3 +159,20 @@ def test_the_grasp_protocols_run_on_a_simulated_rigs_file_and_refuse_a_real_one(
         rig.close()
     with pytest.raises(OgrgError, match="the grasp protocols run in simulation"):
         open_eval_rig(load_config(real_rig_file(tmp_path)))
+
+
+def test_the_redrawn_depth_is_less_noisy_than_the_cameras(tmp_path):
+    path = _rig_file(tmp_path, "depth_noise = \"stereo\"\ndepth_noise_m = 0.002")  # a D435 straight down
+    rig = open_rig(load_config(path))
+    try:
+        noisy = rig.camera.capture()
+    finally:
+        rig.close()
+    redrawn = CanonicalView.look_down().apply(noisy)
+    spread = {}
+    for name, frame in (("camera", noisy), ("redrawn", redrawn)):
+        h, w = frame.depth.shape
+        patch = (slice(3 * h // 8, 5 * h // 8), slice(3 * w // 8, 5 * w // 8))  # bare table at the centre
+        spread[name] = float(np.std((frame.depth - _plane_depth(frame.T_base_camera, frame.intrinsics))[patch]))
+    assert spread["camera"] == pytest.approx(0.002, rel=0.2)
+    assert spread["redrawn"] < 0.5 * spread["camera"], spread

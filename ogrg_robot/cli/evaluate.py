@@ -56,6 +56,7 @@ class EvalRequest:
     json_out: Path | None
     rig: str = "sim"  # grasp protocols: "sim" or a simulated rig's file
     sim: bool = False  # --rig names a real rig's file: run its simulated twin
+    domain: str = "clean"  # grasp protocols: clean, or drawn per case from sim.randomize.RANGES
 
 
 def default_workers() -> int:
@@ -90,6 +91,9 @@ def evaluate(
              "rigs/sim-tilted.toml (its camera pose, image and depth noise).")] = "sim",
     sim: Annotated[bool, typer.Option(
         "--sim", help="--rig names a real rig's file: evaluate on the simulated rig with its calibrated camera.")] = False,
+    domain: Annotated[str, typer.Option(
+        help="Grasp protocols: clean (the rig's camera) or shifted (each case's camera pose, lens, light and noise "
+             "drawn beyond every range training samples; sim/randomize.py documents both).")] = "clean",
 ) -> None:
     """Evaluate on the simulated rig (grasp success per setting, grounding oIoU per kind), or RGS on OCID-VLG."""
     request = EvalRequest(
@@ -98,7 +102,7 @@ def evaluate(
         inference=inference_config(views=views, relations=relations, all_regions=all_regions,
                                    region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
                                    input_view=input_view),
-        workers=default_workers() if workers is None else workers, json_out=json_out, rig=rig, sim=sim)
+        workers=default_workers() if workers is None else workers, json_out=json_out, rig=rig, sim=sim, domain=domain)
     raise typer.Exit(run_eval_command(request))
 
 
@@ -157,7 +161,7 @@ def _eval_grasp(request: EvalRequest) -> int:
 
         config = sim_twin(config, calibrated_pose(config, warn=warn))
     report = ev.eval_grasp(services_factory(request), protocol=request.protocol, cases=request.cases,
-                           seed=request.seed, workers=request.workers, rig_config=config)
+                           seed=request.seed, workers=request.workers, rig_config=config, domain=request.domain)
     typer.echo(f"method: {report.method}")
     typer.echo(report.table())
     if request.json_out:

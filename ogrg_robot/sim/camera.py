@@ -42,6 +42,17 @@ EDGE_JUMP_M = 0.02  # a jump this large to a neighbour is a depth edge, where st
 
 
 @dataclass(frozen=True)
+class Lighting:
+    """TinyRenderer's light: its direction (towards the light, base frame), colour and the three coefficients."""
+
+    direction: tuple[float, float, float] = (0.3, 0.2, 1.0)
+    colour: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    ambient: float = 0.6
+    diffuse: float = 0.35
+    specular: float = 0.05
+
+
+@dataclass(frozen=True)
 class SimCameraConfig:
     """``[camera]`` of a simulated rig's file: where the camera is, what it sees, how its depth is noisy.
 
@@ -185,6 +196,7 @@ class SimCamera(Camera):
         far: float = FAR,
         shadows: bool = False,
         depth_model: Literal["gaussian", "stereo"] = "gaussian",
+        lighting: Lighting | None = None,
     ) -> None:
         self.world = world
         width, height = int(size[0]), int(size[1])
@@ -195,6 +207,9 @@ class SimCamera(Camera):
         self.near, self.far = float(near), float(far)
         self.shadows = bool(shadows)
         self.depth_model = depth_model
+        self.lighting = lighting  # None: pybullet's own coefficients, the light from (0.3, 0.2, 1.0)
+        self.rgb_noise_std = 0.0  # grey levels of Gaussian sensor noise on the colour image (off by default)
+        self.blur_px = 0.0  # Gaussian blur sigma of the colour image (off by default)
 
     @classmethod
     def from_config(cls, world: SimWorld, config: SimCameraConfig, seed: int = 0) -> SimCamera:
@@ -207,6 +222,14 @@ class SimCamera(Camera):
     @property
     def intrinsics(self) -> CameraIntrinsics:
         return self._intrinsics
+
+    def reseed(self, seed: int | tuple[int, ...]) -> None:
+        """Restart the noise generator (so a capture's noise depends on ``seed`` only)."""
+        self._rng = np.random.default_rng(seed)
+
+    def set_intrinsics(self, intrinsics: CameraIntrinsics) -> None:
+        """Another lens (or image size) for the next captures."""
+        self._intrinsics = intrinsics
 
     def render(self) -> SimRender:
         import pybullet as p
@@ -223,7 +246,7 @@ class SimCamera(Camera):
                 projectionMatrix=projection_matrix(k, self.near, self.far),
                 renderer=p.ER_TINY_RENDERER,
                 shadow=int(self.shadows),
-                lightDirection=(0.3, 0.2, 1.0),
+                **self._light_arguments(),
                 flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
                 physicsClientId=self.world.client,
             )
@@ -239,6 +262,24 @@ class SimCamera(Camera):
         body = np.where(nothing, -1, seg & 0xFFFFFF).astype(np.int32)
         links = np.where(nothing, -1, (seg >> 24) - 1).astype(np.int32)
         return SimRender(rgb=rgb, depth=depth, body=body, link=links, timestamp=self.world.time)
+
+    def _degraded(self, rgb: np.ndarray) -> np.ndarray:
+        if self.rgb_noise_std <= 0 and self.blur_px <= 0:
+            return rgb
+        from scipy import ndimage
+
+        image = rgb.astype(np.float32)
+        if self.blur_px > 0:
+            image = ndimage.gaussian_filter(image, sigma=(self.blur_px, self.blur_px, 0))
+        image = image + self._rng.normal(0.0, self.rgb_noise_std, image.shape).astype(np.float32)
+        return np.clip(np.round(image), 0, 255).astype(np.uint8)
+
+    def _light_arguments(self) -> dict[str, object]:
+        if self.lighting is None:
+            return {"lightDirection": (0.3, 0.2, 1.0)}
+        light = self.lighting
+        return {"lightDirection": light.direction, "lightColor": light.colour, "lightAmbientCoeff": light.ambient,
+                "lightDiffuseCoeff": light.diffuse, "lightSpecularCoeff": light.specular}
 
     def _links_out_of_view(self) -> list[tuple[int, tuple]]:
         """The arm's links (index, colour) whose bounding boxes lie wholly outside the view.
@@ -297,7 +338,7 @@ class SimCamera(Camera):
         objects = np.asarray(self.world.object_ids(), dtype=np.int32)
         segmentation = np.where(np.isin(r.body, objects), r.body, -1).astype(np.int32)
         return RGBDFrame(
-            rgb=r.rgb, depth=depth, intrinsics=self._intrinsics, T_base_camera=self.T_base_camera.copy(),
+            rgb=self._degraded(r.rgb), depth=depth, intrinsics=self._intrinsics, T_base_camera=self.T_base_camera.copy(),
             timestamp=r.timestamp, segmentation=segmentation,
         )
 
@@ -316,9 +357,13 @@ def stereo_depth(depth: np.ndarray, rms_at_reference: float, rng: np.random.Gene
 
 
 def covers_workspace(camera: SimCamera, table_z: float = 0.0) -> bool:
-    """Whether every corner of the scene workspace projects inside the image."""
-    k = camera.intrinsics
-    T_cam_base = np.linalg.inv(camera.T_base_camera)
+    """Whether every corner of the scene workspace projects inside ``camera``'s image."""
+    return sees_workspace(camera.intrinsics, camera.T_base_camera, table_z)
+
+
+def sees_workspace(k: CameraIntrinsics, T_base_camera: np.ndarray, table_z: float = 0.0) -> bool:
+    """Whether every corner of the scene workspace projects inside the image of a camera ``k`` at ``T_base_camera``."""
+    T_cam_base = np.linalg.inv(T_base_camera)
     for x in WORKSPACE_X:
         for y in WORKSPACE_Y:
             p = T_cam_base @ np.array([x, y, table_z, 1.0])

@@ -46,6 +46,10 @@ class CollectConfig:
     # where the scene has one: with a free choice most would name a unique object, and the
     # model could then get away with reading only the noun.
     repeated_target_share: float = 0.8
+    # "clean": the look-down training camera. A set of sim.randomize.RANGES ("training"): each scene's camera
+    # pose, lens, light and noise drawn from it (seeded by the scene), the frame stored as the canonical view
+    # re-draws it, which is what the models see at inference.
+    domain: str = "clean"
 
 
 def parse_shard(text: str) -> tuple[int, int]:
@@ -154,6 +158,9 @@ class SceneCollector:
         self.world = self.rig.world
         self.kinematics = ArmKinematics()
         self.limits = limits_for("panda")
+        from ogrg_robot.canonical import CanonicalView
+
+        self.view = CanonicalView.look_down()
 
     def write(self, index: int) -> Path:
         data = self.collect_scene(index)
@@ -169,6 +176,8 @@ class SceneCollector:
 
         rng = np.random.default_rng([self.cfg.seed, index])
         spec = sample_spec(self.cfg, rng)
+        if self.cfg.domain != "clean":
+            self._randomize_camera(index)
         frame, objects = self._load(spec)
         counts = Counter(o.name for o in objects)
         repeated = [o.instance_id for o in objects if counts[o.name] > 1]
@@ -216,7 +225,19 @@ class SceneCollector:
 
         self.rig.gripper.open()
         self.world.start_case(spec, np.asarray(PANDA_HOME_Q))  # the arm out of the way while the objects settle
-        return self.rig.camera.capture(), self.world.objects()
+        frame = self.rig.camera.capture()
+        if self.cfg.domain != "clean":
+            frame = self.view.apply(frame)
+        return frame, self.world.objects()
+
+    def _randomize_camera(self, index: int) -> None:
+        from ogrg_robot.sim.camera import SimCamera
+        from ogrg_robot.sim.randomize import RANGES, apply_domain, sample_domain
+
+        camera = self.rig.camera
+        assert isinstance(camera, SimCamera)  # the simulated rig's
+        apply_domain(camera, sample_domain((self.cfg.seed, index), RANGES[self.cfg.domain], size=(640, 480)))
+        camera.reseed((self.cfg.seed, index))  # the noise of scene ``index``, whichever worker draws it
 
     def _grasp_attempts(self, spec: SceneSpec, frame: RGBDFrame, objects: list[SceneObject],
                         rng: np.random.Generator) -> list[list[float]]:
