@@ -66,13 +66,15 @@ def reproject(frame: RGBDFrame, T_base_view: np.ndarray, view: CameraIntrinsics,
     k = frame.intrinsics
     vs, us = np.nonzero(np.isfinite(frame.depth) & (frame.depth > 0))
     z = frame.depth[vs, us].astype(np.float64)
-    p_camera = np.stack([(us - k.cx) / k.fx * z, (vs - k.cy) / k.fy * z, z], axis=1)
+    x, y = (us - k.cx) / k.fx * z, (vs - k.cy) / k.fy * z
     T_view_camera = np.linalg.inv(T_base_view) @ np.asarray(frame.T_base_camera, dtype=float)
-    p_view = p_camera @ T_view_camera[:3, :3].T + T_view_camera[:3, 3]
-    zv = p_view[:, 2]
+    # The rotation written out, not as a matrix product: BLAS threads in worker processes sharing two cores
+    # spun for minutes on this product of a few hundred thousand points.
+    R, t = T_view_camera[:3, :3], T_view_camera[:3, 3]
+    xv, yv, zv = (R[i, 0] * x + R[i, 1] * y + R[i, 2] * z + t[i] for i in range(3))
     ahead = zv > 1e-6
-    u2 = np.round(view.fx * p_view[:, 0] / np.where(ahead, zv, 1.0) + view.cx).astype(np.int64)
-    v2 = np.round(view.fy * p_view[:, 1] / np.where(ahead, zv, 1.0) + view.cy).astype(np.int64)
+    u2 = np.round(view.fx * xv / np.where(ahead, zv, 1.0) + view.cx).astype(np.int64)
+    v2 = np.round(view.fy * yv / np.where(ahead, zv, 1.0) + view.cy).astype(np.int64)
     keep = ahead & (u2 >= 0) & (u2 < view.width) & (v2 >= 0) & (v2 < view.height)
     src = np.flatnonzero(keep)
     target = v2[src] * view.width + u2[src]
@@ -126,9 +128,8 @@ def reproject(frame: RGBDFrame, T_base_view: np.ndarray, view: CameraIntrinsics,
 def _table_depth(T_base_view: np.ndarray, view: CameraIntrinsics, table_z: float) -> np.ndarray:
     """Depth (z along the view's axis) of the table plane ``z = table_z`` at every pixel; NaN where it is not ahead."""
     vv, uu = np.mgrid[0:view.height, 0:view.width].astype(np.float64)
-    rays = np.stack([(uu - view.cx) / view.fx, (vv - view.cy) / view.fy, np.ones_like(uu)], axis=-1)
     R, t = T_base_view[:3, :3], T_base_view[:3, 3]
-    ray_z = rays @ R[2]  # base-frame z of each ray per unit of view depth
+    ray_z = R[2, 0] * (uu - view.cx) / view.fx + R[2, 1] * (vv - view.cy) / view.fy + R[2, 2]  # base z per unit depth
     with np.errstate(divide="ignore", invalid="ignore"):
         depth = (table_z - t[2]) / ray_z
     return np.where(depth > 0, depth, np.nan)
