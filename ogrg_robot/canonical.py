@@ -24,11 +24,11 @@ from ogrg_robot.sim.camera import DEFAULT_POSITION, intrinsics_from_fov, look_do
 # Sampling gaps closer than this to a seen pixel are filled from it (a tilted or farther
 # camera leaves a grid of one-pixel holes); larger holes are occlusions, drawn as table.
 GAP_FILL_PX = 2.0
-TABLE_TOLERANCE_M = 0.01
+TABLE_TOLERANCE_M = 0.01  # a seen point this close to the table plane is bare table
+SURFACE_M = 0.006  # points this close behind a pixel's nearest one are the same surface: averaged
 # A median over this many pixels smooths the re-drawn depth (stereo noise cost 15 points of grasp success;
 # chosen on validation cases, docs/experiments.md).
 MEDIAN_PX = 5
-SURFACE_M = 0.006  # points this close behind a pixel's nearest one are the same surface: averaged  # a seen point this close to the table plane is bare table
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,7 @@ def reproject(frame: RGBDFrame, T_base_view: np.ndarray, view: CameraIntrinsics,
         if segmentation is not None:
             segmentation = np.where(gap, segmentation[iy, ix], segmentation)
         hole = np.isnan(depth)
-        if hole.any():  # occluded: the table, coloured as the nearest seen bit of table
+        if hole.any():  # occluded: the table, coloured as the nearest bare table seen
             table = _table_depth(T_base_view, view, table_z)
             depth = np.where(hole, table, depth).astype(np.float32)
             bare = ~hole & (depth >= table - TABLE_TOLERANCE_M)

@@ -16,6 +16,8 @@ from ogrg_robot.model.preprocess import Letterbox, letterbox_array, unletterbox
 from ogrg_robot.sim.ocid_fixture import write_fixture
 from ogrg_robot.train.ocid import OcidVlg, rect_to_frame, rect_to_input
 
+pytestmark = pytest.mark.slow  # each test reads a simulated fixture rendered and grasped once per module
+
 
 @pytest.fixture(scope="module")
 def fixture_root(tmp_path_factory):
@@ -25,7 +27,6 @@ def fixture_root(tmp_path_factory):
     return root, summary
 
 
-@pytest.mark.slow
 def test_fixture_is_in_the_published_layout_and_says_it_is_simulated(fixture_root):
     root, summary = fixture_root
     assert summary.renderer == "sim"  # the simulated rig rendered it
@@ -42,7 +43,6 @@ def test_fixture_is_in_the_published_layout_and_says_it_is_simulated(fixture_roo
     assert summary.grasp_labels == "executed" and sum(summary.counts.values()) >= 3
 
 
-@pytest.mark.slow
 def test_loader_reads_images_depth_masks_and_grasps(fixture_root):
     root, _ = fixture_root
     ds = OcidVlg(root, "train")

@@ -1,11 +1,9 @@
 """Domain randomization of the simulated camera: where it stands, its lens, the light and its noise.
 
 A ``Domain`` is one draw: a camera pose, intrinsics, lighting and depth/RGB noise. ``sample_domain``
-draws it from ``DomainRanges``; a scene's randomization is a pure function of its seed, and switching
-a factor off (``Factors``) leaves the others' draws unchanged.
-
-A domain is drawn from a seed (a tuple of ints, e.g. (data set seed, scene index)): each factor
-from its own generator ``default_rng([*seed, factor])``, so switching one off changes no other.
+draws it from ``DomainRanges`` for a seed (a tuple of ints, e.g. (data set seed, scene index)), each
+factor from its own generator ``default_rng([*seed, factor])``: a scene's randomization is a pure
+function of its seed, and switching a factor off (``Factors``) changes no other factor's draw.
 
 Two sets of ranges: ``TRAINING`` (what collection samples) and ``SHIFTED`` (what the shifted
 benchmark samples: beyond every training range, so a model is measured on conditions it never saw).
@@ -28,7 +26,7 @@ CENTRE = (0.55, 0.0, 0.0)  # the workspace centre on the table, which every came
 
 @dataclass(frozen=True)
 class DomainRanges:
-    """Uniform ranges (lo, hi) of each factor; a tilt or height band may have a hole (``*_exclude``)."""
+    """Uniform ranges (lo, hi) of each factor."""
 
     distance_m: tuple[float, float]  # camera to the aimed-at point
     tilt_deg: tuple[float, float]  # from vertical
