@@ -268,8 +268,8 @@ def _abort(rig: Rig, services: Services, outcome: TrialOutcome, phases: _Phases,
            recorder: TrialRecorder | None) -> None:
     try:
         rig.arm.stop()  # the gripper stays as it is: opening could drop what it holds
-    except Exception:  # noqa: BLE001, S110 - the row must be written even if the arm is gone
-        pass
+    except DriverError as exc:  # the arm is gone too: the row is still written, and says so
+        reason = f"{reason}; stopping the arm failed: {exc}"
     outcome.status = "aborted"
     outcome.failure_reason = reason
     outcome.phases = dict(phases.durations)

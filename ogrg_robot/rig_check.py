@@ -12,7 +12,7 @@ from typing import Callable, TypeVar
 
 import numpy as np
 
-from ogrg_robot.errors import OgrgError
+from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.hardware import Arm, Camera, Gripper
 from ogrg_robot.rig import CameraCalibration, DeviceKind, Rig, RigConfig, build_device, device_spec, open_rig
 
@@ -219,7 +219,7 @@ def _check_calibration(config: RigConfig, calibration: CalibrationSource | None,
         if camera is not None:
             try:
                 k = camera.intrinsics
-            except Exception:  # noqa: BLE001 - reported by the camera's own check
+            except DriverError:  # a camera that did not connect: reported by the camera's own check
                 k = None
             if k is not None and (k.width, k.height) != (cal.width, cal.height):
                 warnings.append(f"made at {cal.width}x{cal.height}, the camera streams {k.width}x{k.height}: same "

@@ -151,6 +151,27 @@ def test_a_driver_fault_aborts_the_trial_and_the_outcome_travels_on_the_exceptio
     assert row["status"] == "aborted" and row["failure_reason"] == f"driver error: {fault}"
 
 
+class _GoneArm(_BlockedArm):
+    """Blocked during 'descend', and its controller gone: stopping it fails too."""
+
+    def stop(self):
+        raise DriverError("the arm's controller does not answer")
+
+
+def test_an_arm_that_cannot_be_stopped_still_leaves_an_aborted_row_that_says_so(demo_rig, tmp_path):
+    services = services_for(demo_rig, tmp_path)
+    arm = demo_rig.arm
+    demo_rig.arm = _GoneArm(arm)
+    try:
+        with pytest.raises(TrialAborted):
+            run_trial(demo_rig, services, DEMO)
+    finally:
+        demo_rig.arm = arm
+    (row,) = services.ledger.rows()
+    assert row["status"] == "aborted"
+    assert row["failure_reason"] == f"driver error: {BLOCKED}; stopping the arm failed: the arm's controller does not answer"
+
+
 def test_evaluation_counts_a_blocked_arm_as_a_failed_attempt_with_its_grounding(monkeypatch):
     from ogrg_robot.evaluate import eval_grasp
     from ogrg_robot.sim.arm import SimArm
