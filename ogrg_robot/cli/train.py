@@ -118,17 +118,20 @@ def train(
 
 
 def _refuse_options_of_other_tasks(request: TrainRequest) -> None:
-    given = {"--export": request.export is not None, "--init": request.init is not None,
-             "--image-size": request.image_size is not None, "--freeze-text": request.freeze_text,
-             "--reference-loss": request.reference_loss != 0.0, "--flip-augment": request.flip_augment,
-             "--version": request.version is not None, "--visual-weights": request.visual_weights is not None,
-             "--text-weights": request.text_weights is not None}
-    tasks = {"--export": ("rga", "mgn"), "--init": ("rga", "rgs"), "--image-size": ("rga", "rgs"),
-             "--freeze-text": ("rga",), "--reference-loss": ("rga",), "--flip-augment": ("rga",),
-             "--version": ("rgs",), "--visual-weights": ("rgs",), "--text-weights": ("rgs",)}
-    for flag, is_given in given.items():
-        if is_given and request.task not in tasks[flag]:
-            raise OgrgError(f"{flag} is for --task {' or '.join(tasks[flag])}, not {request.task}")
+    only_for = [  # (flag, given, the tasks it is for)
+        ("--export", request.export is not None, ("rga", "mgn")),
+        ("--init", request.init is not None, ("rga", "rgs")),
+        ("--image-size", request.image_size is not None, ("rga", "rgs")),
+        ("--freeze-text", request.freeze_text, ("rga",)),
+        ("--reference-loss", request.reference_loss != 0.0, ("rga",)),
+        ("--flip-augment", request.flip_augment, ("rga",)),
+        ("--version", request.version is not None, ("rgs",)),
+        ("--visual-weights", request.visual_weights is not None, ("rgs",)),
+        ("--text-weights", request.text_weights is not None, ("rgs",)),
+    ]
+    for flag, given, tasks in only_for:
+        if given and request.task not in tasks:
+            raise OgrgError(f"{flag} is for --task {' or '.join(tasks)}, not {request.task}")
     for flag, value in (("--steps", request.steps), ("--epochs", request.epochs), ("--batch-size", request.batch_size),
                         ("--checkpoint-every", request.checkpoint_every), ("--lr", request.lr)):
         if value is not None and value <= 0:
