@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     from ogrg_robot.loop import Services
     from ogrg_robot.perception import Grounder, SceneObject
     from ogrg_robot.rig import Rig, RigConfig
+    from ogrg_robot.sim.randomize import Factors
     from ogrg_robot.sim.rig import SimRig
     from ogrg_robot.sim.spec import SceneSpec
 
@@ -123,12 +124,13 @@ def mixed_cases(cases: int, seed: int) -> list[Case]:
 
 def eval_grasp(make_services: MakeServices, protocol: str = "paper", cases: int = 1600, seed: int = 0,
                progress: bool = True, workers: int = 1, rig_config: RigConfig | None = None,
-               domain: str = "clean") -> GraspReport:
+               domain: str = "clean", factors: Factors | None = None) -> GraspReport:
     """Run every case once on a simulated rig; ``make_services(rig)`` builds the loop's services.
 
     ``rig_config``: a simulated rig's file (its camera, for instance); default the built-in simulated rig.
     ``domain``: "clean" (the rig's camera) or a set of ``sim.randomize.RANGES`` ("shifted": each case's
-    camera pose, lens, light and noise drawn beyond the training ranges, seeded by the case).
+    camera pose, lens, light and noise drawn beyond the training ranges, seeded by the case); ``factors``:
+    which of them vary (the others keep the training camera's, at a D435's 640x480).
 
     ``workers`` > 1 runs the cases in that many processes, one rig each (``make_services`` must then
     pickle, e.g. a functools.partial of a module-level function). They run the same cases; with a network
@@ -152,15 +154,15 @@ def eval_grasp(make_services: MakeServices, protocol: str = "paper", cases: int 
         rig = open_eval_rig(rig_config)
         try:
             method, by_index = _run_cases(seed, all_cases, rig, make_services(rig), on_case=lambda: bar.update(1),
-                                          domain=domain)
+                                          domain=domain, factors=factors)
         finally:
             rig.close()
     else:
         import multiprocessing
 
         chunks = [all_cases[i : i + 10] for i in range(0, len(all_cases), 10)]
-        with multiprocessing.get_context("spawn").Pool(workers, _init_case_worker,
-                                                       (make_services, seed, workers, rig_config, domain)) as pool:
+        init_args = (make_services, seed, workers, rig_config, domain, factors)
+        with multiprocessing.get_context("spawn").Pool(workers, _init_case_worker, init_args) as pool:
             for chunk, (method, done) in zip(chunks, pool.imap(_run_chunk_in_worker, chunks)):
                 by_index.update(done)
                 bar.update(len(chunk))
@@ -185,9 +187,10 @@ def open_eval_rig(config: RigConfig | None = None) -> SimRig:
 
 
 def _run_cases(seed: int, cases: list[Case], rig: SimRig, services: Services,
-               on_case: Callable[[], object] = lambda: None, domain: str = "clean") -> tuple[str, dict[int, CaseResult]]:
-    """(method name, {case index: result}) for ``cases`` on ``rig`` (skipped ones are left out); ``domain``: as
-    ``eval_grasp``'s."""
+               on_case: Callable[[], object] = lambda: None, domain: str = "clean",
+               factors: Factors | None = None) -> tuple[str, dict[int, CaseResult]]:
+    """(method name, {case index: result}) for ``cases`` on ``rig`` (skipped ones are left out); ``domain``,
+    ``factors``: as ``eval_grasp``'s."""
     from ogrg_robot.loop import TrialAborted, method_name, run_trial
     from ogrg_robot.rig import PANDA_HOME_Q
 
@@ -199,10 +202,13 @@ def _run_cases(seed: int, cases: list[Case], rig: SimRig, services: Services,
         world.start_case(case.spec, np.asarray(PANDA_HOME_Q))  # the same scene, whatever the last case left
         if domain != "clean":
             from ogrg_robot.sim.camera import SimCamera
-            from ogrg_robot.sim.randomize import RANGES, apply_domain, sample_domain
+            from ogrg_robot.sim.randomize import RANGES, Factors, apply_domain, sample_domain
 
             assert isinstance(rig.camera, SimCamera)  # a simulated rig's camera
-            apply_domain(rig.camera, sample_domain((seed, case.index), RANGES[domain], size=(640, 480)))
+            drawn = sample_domain((seed, case.index), RANGES[domain], factors or Factors(), size=(640, 480))
+            apply_domain(rig.camera, drawn)
+            if drawn.clutter:
+                world.add_clutter(drawn.clutter)
         rng = np.random.default_rng([seed, case.index, 1])
         instruction = _instruction_for(case, rig.truth.objects(), rng)
         if instruction is None:
@@ -226,25 +232,26 @@ class _CaseWorker:
     rig: SimRig
     services: Services
     domain: str
+    factors: Factors | None
 
 
 _worker: list[_CaseWorker] = []  # this process's, when it is a worker
 
 
 def _init_case_worker(make_services: MakeServices, seed: int, workers: int, rig_config: RigConfig | None,
-                      domain: str) -> None:
+                      domain: str, factors: Factors | None) -> None:
     import os
 
     import torch
 
     torch.set_num_threads(max(1, (os.cpu_count() or 1) // workers))  # the workers share the cores
     rig = open_eval_rig(rig_config)
-    _worker.append(_CaseWorker(seed, rig, make_services(rig), domain))
+    _worker.append(_CaseWorker(seed, rig, make_services(rig), domain, factors))
 
 
 def _run_chunk_in_worker(cases: list[Case]) -> tuple[str, dict[int, CaseResult]]:
     w = _worker[0]
-    return _run_cases(w.seed, cases, w.rig, w.services, domain=w.domain)
+    return _run_cases(w.seed, cases, w.rig, w.services, domain=w.domain, factors=w.factors)
 
 
 def _instruction_for(case: Case, objects: list[SceneObject], rng: np.random.Generator) -> Instruction | None:

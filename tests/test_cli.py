@@ -70,6 +70,9 @@ def test_unknown_option_values_give_one_line_errors(tmp_path):
         (("eval", "--mask-threshold", "1.5"), "--mask-threshold 1.5 is not a probability"),
         (("train", "--task", "rgb", "--data", str(tmp_path)), "unknown task 'rgb'"),
         (("train", "--task", "mgn", "--data", str(tmp_path), "--freeze-text"), "--freeze-text is for --task rga"),
+        (("eval", "--domain", "shifted", "--vary", "light"), "--vary 'light': name factors from pose"),
+        (("eval", "--vary", "lighting"), "--vary lighting draws factors from a domain: add --domain shifted"),
+        (("collect", "--out", str(tmp_path / "s"), "--domain", "lab"), "--domain takes clean, training or shifted"),
     ]:
         proc = run(*args, data_dir=tmp_path)
         assert proc.returncode != 0

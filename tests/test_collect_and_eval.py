@@ -371,3 +371,40 @@ def test_flip_augmentation_draws_each_view_with_its_flipped_words_and_masks(coll
         image = data[0]["image"]
         drawn.add(next(v for v, view in enumerate(views) if torch.equal(image, view)))
     assert drawn == {0, 1, 2, 3}  # training draws every view
+
+
+def test_mgn_fine_tuning_starts_from_the_given_checkpoint(collected, tmp_path):
+    import torch
+
+    from ogrg_robot.model.checkpoint import load_mgn
+    from ogrg_robot.services import SHIPPED_MGN as shipped
+    from ogrg_robot.train.engine import TrainConfig
+    from ogrg_robot.train.rga import train_mgn
+
+    # With a zero learning rate the one step moves no weight (batch norm's running statistics do move): what
+    # is exported is what --init loaded, and a run without --init starts elsewhere.
+    def weights_after_one_still_step(name: str, init):
+        cfg = TrainConfig(out_dir=tmp_path / name, steps=1, lr=0.0, batch_size=2, progress=False,
+                          checkpoint_every=None)
+        train_mgn(collected, "tiny", cfg, export=tmp_path / f"{name}.safetensors", init=init)
+        return dict(load_mgn(tmp_path / f"{name}.safetensors")[0].named_parameters())
+
+    start = dict(load_mgn(shipped)[0].named_parameters())
+    tuned = weights_after_one_still_step("tuned", shipped)
+    assert all(torch.equal(start[name], tuned[name]) for name in start)
+    fresh = weights_after_one_still_step("fresh", None)
+    assert not all(torch.equal(start[name], fresh[name]) for name in start)
+
+
+def test_scenes_of_the_shifted_domain_are_refused_by_training(tmp_path):
+    from ogrg_robot.errors import OgrgError
+    from ogrg_robot.model.backbones import load_tokenizer
+    from ogrg_robot.model.config import resolve_config
+    from ogrg_robot.train.rga import GroundingDataset
+
+    collect(CollectConfig(out_dir=tmp_path, scenes=1, seed=3, grasps_per_scene=0, min_objects=3, max_objects=3,
+                          domain="shifted"), progress=False)
+    assert str(np.load(scene_path(tmp_path, 0))["domain"]) == "shifted"
+    config = resolve_config("tiny", "rga")
+    with pytest.raises(OgrgError, match="shifted domain, which is for evaluation only"):
+        GroundingDataset(tmp_path, config, load_tokenizer(config.text))

@@ -8,6 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from ogrg_robot.errors import OgrgError
 from ogrg_robot.sim.camera import look_down_pose, sees_workspace
 from ogrg_robot.sim.randomize import SHIFTED, TRAINING, Factors, sample_domain
 
@@ -70,3 +71,51 @@ def test_randomized_collection_stores_the_canonical_view_and_is_the_same_for_any
     np.testing.assert_allclose(scene["T_base_camera"], view.T_base_view)
     np.testing.assert_allclose(scene["K"], view.intrinsics.K)
     assert np.isfinite(scene["depth"]).all() and (scene["segmentation"] >= 1).any()
+
+
+def test_a_run_can_vary_only_the_factors_it_names():
+    assert Factors.only("all") == Factors()
+    assert Factors.only("lighting") == Factors(pose=False, intrinsics=False, lighting=True, depth_noise=False,
+                                               rgb_noise=False, clutter=False)
+    assert Factors.only("pose, depth-noise") == Factors(pose=True, intrinsics=False, lighting=False,
+                                                        depth_noise=True, rgb_noise=False, clutter=False)
+    with pytest.raises(OgrgError, match="name factors from pose, intrinsics"):
+        Factors.only("light")
+    only_light = sample_domain((5, 2), SHIFTED, Factors.only("lighting"), size=SIZE)
+    np.testing.assert_allclose(only_light.T_base_camera, look_down_pose())
+    assert only_light.lighting == sample_domain((5, 2), SHIFTED, size=SIZE).lighting
+    assert only_light.depth_noise_m == 0.0 and only_light.rgb_noise == 0.0
+
+
+@pytest.fixture(scope="module")
+def sim():
+    from ogrg_robot.rig import sim_config
+    from ogrg_robot.sim.rig import open_sim_rig
+
+    rig = open_sim_rig(sim_config())
+    yield rig
+    rig.close()
+
+
+def test_shifted_clutter_is_seen_by_the_camera_but_is_no_scene_object(sim):
+    from ogrg_robot.rig import PANDA_HOME_Q
+    from ogrg_robot.sim.spec import PlacedObject, SceneSpec
+
+    domain = sample_domain((4242, 3), SHIFTED, Factors.only("clutter"), size=SIZE)
+    assert SHIFTED.clutter[0] <= len(domain.clutter) <= SHIFTED.clutter[1]
+    assert all(SHIFTED.clutter_meshes[0] <= c.mesh < SHIFTED.clutter_meshes[1] for c in domain.clutter)
+    assert sample_domain((4242, 3), TRAINING, size=SIZE).clutter == ()  # training scenes have none
+    assert sample_domain((4242, 3), SHIFTED, Factors(clutter=False), size=SIZE).clutter == ()
+    world = sim.world
+    world.start_case(SceneSpec((PlacedObject("red_cup", 0.45, 0.10, 0.0),)), np.asarray(PANDA_HOME_Q))
+    (cup,) = world.objects()
+    clutter = world.add_clutter(domain.clutter)
+    assert clutter and [o.instance_id for o in world.objects()] == [cup.instance_id]
+    seen = sim.camera.render().body
+    for body in clutter:
+        assert (seen == body).sum() > 20  # on the table, in view
+    assert set(np.unique(sim.camera.capture().segmentation)) == {-1, cup.instance_id}  # no object of the truth
+    np.testing.assert_allclose(world.objects()[0].position, cup.position, atol=0.005)  # kept its clearance
+    world.load_scene(SceneSpec((PlacedObject("red_cup", 0.45, 0.10, 0.0),)))
+    bodies = set(np.unique(sim.camera.render().body))
+    assert bodies <= {-1, world.table_id, world.robot_id, *world.object_ids()}  # the next scene has none

@@ -138,3 +138,15 @@ def test_a_whole_rig_driver_takes_only_its_own_sections(tmp_path):
 def test_a_rig_of_device_drivers_takes_no_options(tmp_path):
     with pytest.raises(OgrgError, match=r"rig 'lab-panda' has one driver per device, which take no options \(given: seed\)"):
         open_rig(load_config(rig_file(tmp_path)), seed=1)
+
+
+@pytest.mark.parametrize("path", sorted((EXAMPLE.parent).rglob("*.toml")), ids=lambda p: p.stem)
+def test_every_rig_file_in_the_repository_loads_and_a_simulated_one_sees_the_workspace(path):
+    from ogrg_robot.sim.camera import SimCameraConfig, sees_workspace
+
+    config = load_config(path)
+    camera = config.driver_sections.get("camera")
+    if not config.is_real:
+        camera = camera or SimCameraConfig()
+        assert isinstance(camera, SimCameraConfig)
+        assert sees_workspace(camera.intrinsics(), camera.pose()), path.name

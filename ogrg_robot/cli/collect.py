@@ -28,16 +28,17 @@ def collect(
         help="Share of spatial instructions that name one of a repeated object's instances where the scene has "
              "one (0: whichever object the generator picks, with no extra random draw).")] = 0.8,
     domain: Annotated[str, typer.Option(
-        help="clean (the look-down training camera) or training (each scene's camera pose, lens, light and noise "
+        help="clean (the look-down training camera), training (each scene's camera pose, lens, light and noise "
              "drawn from the training ranges of ogrg_robot/sim/randomize.py; frames stored re-drawn as the "
-             "canonical view).")] = "clean",
+             "canonical view) or shifted (drawn beyond them: test scenes for `ogrg eval --protocol grounding`; "
+             "`ogrg train` refuses them).")] = "clean",
 ) -> None:
     """Collect simulated visual-language-grasp triplets for RGA training and evaluation."""
     from ogrg_robot.sim.collect import CollectConfig, parse_shard
     from ogrg_robot.sim.collect import collect as run_collect
 
-    if domain not in ("clean", "training"):
-        raise OgrgError(f"--domain takes clean or training, got '{domain}' (shifted is for evaluation only)")
+    if domain not in ("clean", "training", "shifted"):
+        raise OgrgError(f"--domain takes clean, training or shifted, got '{domain}'")
     if backgrounds not in ("train", "heldout"):
         raise OgrgError(f"--backgrounds takes train or heldout, got '{backgrounds}'")
     for name, share in (("protocol-share", protocol_share), ("repeated-target-share", repeated_target_share)):

@@ -57,6 +57,7 @@ class EvalRequest:
     rig: str = "sim"  # grasp protocols: "sim" or a simulated rig's file
     sim: bool = False  # --rig names a real rig's file: run its simulated twin
     domain: str = "clean"  # grasp protocols: clean, or drawn per case from sim.randomize.RANGES
+    vary: str = "all"  # with a domain: the factors drawn from it (sim.randomize.Factors.only)
 
 
 def default_workers() -> int:
@@ -92,8 +93,12 @@ def evaluate(
     sim: Annotated[bool, typer.Option(
         "--sim", help="--rig names a real rig's file: evaluate on the simulated rig with its calibrated camera.")] = False,
     domain: Annotated[str, typer.Option(
-        help="Grasp protocols: clean (the rig's camera) or shifted (each case's camera pose, lens, light and noise "
-             "drawn beyond every range training samples; sim/randomize.py documents both).")] = "clean",
+        help="Grasp protocols: clean (the rig's camera) or shifted (each case's camera pose, lens, light, noise "
+             "and clutter drawn beyond every range training samples; sim/randomize.py documents both).")] = "clean",
+    vary: Annotated[str, typer.Option(
+        help="With --domain: the factors drawn from it, comma-separated from pose, intrinsics, lighting, "
+             "depth_noise, rgb_noise (and blur), clutter; the others keep the training camera's (at 640x480).")
+    ] = "all",
 ) -> None:
     """Evaluate on the simulated rig (grasp success per setting, grounding oIoU per kind), or RGS on OCID-VLG."""
     request = EvalRequest(
@@ -102,7 +107,8 @@ def evaluate(
         inference=inference_config(views=views, relations=relations, all_regions=all_regions,
                                    region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
                                    input_view=input_view),
-        workers=default_workers() if workers is None else workers, json_out=json_out, rig=rig, sim=sim, domain=domain)
+        workers=default_workers() if workers is None else workers, json_out=json_out, rig=rig, sim=sim, domain=domain,
+        vary=vary)
     raise typer.Exit(run_eval_command(request))
 
 
@@ -152,7 +158,11 @@ def services_factory(request: EvalRequest) -> Callable[[Rig], Services]:
 def _eval_grasp(request: EvalRequest) -> int:
     from ogrg_robot import evaluate as ev
     from ogrg_robot.rig import load_config
+    from ogrg_robot.sim.randomize import Factors
 
+    factors = Factors.only(request.vary)
+    if request.vary != "all" and request.domain == "clean":
+        raise OgrgError(f"--vary {request.vary} draws factors from a domain: add --domain shifted")
     config = load_config(request.rig)
     if request.sim and config.is_real:
         from calibration.file import calibrated_pose
@@ -161,7 +171,8 @@ def _eval_grasp(request: EvalRequest) -> int:
 
         config = sim_twin(config, calibrated_pose(config, warn=warn))
     report = ev.eval_grasp(services_factory(request), protocol=request.protocol, cases=request.cases,
-                           seed=request.seed, workers=request.workers, rig_config=config, domain=request.domain)
+                           seed=request.seed, workers=request.workers, rig_config=config, domain=request.domain,
+                           factors=factors)
     typer.echo(f"method: {report.method}")
     typer.echo(report.table())
     if request.json_out:

@@ -90,8 +90,8 @@ def train(
     export: Annotated[Path | None, typer.Option(
         help="rga/mgn: also write the final model as a checkpoint file.")] = None,
     init: Annotated[Path | None, typer.Option(
-        "--init", help="rga: start from the tensors of this checkpoint that fit; rgs: from this RGS checkpoint, or "
-                       "an RGA one to fine-tune.")] = None,
+        "--init", help="rga: start from the tensors of this checkpoint that fit; mgn: from this checkpoint's MGN; "
+                       "rgs: from this RGS checkpoint, or an RGA one to fine-tune.")] = None,
     freeze_text: Annotated[bool, typer.Option("--freeze-text", help="rga: keep the pretrained BERT fixed.")] = False,
     reference_loss: Annotated[float, typer.Option(
         help="rga: weight of an auxiliary loss grounding Rel instructions' reference object (0: off, as the "
@@ -120,7 +120,7 @@ def train(
 def _refuse_options_of_other_tasks(request: TrainRequest) -> None:
     only_for = [  # (flag, given, the tasks it is for)
         ("--export", request.export is not None, ("rga", "mgn")),
-        ("--init", request.init is not None, ("rga", "rgs")),
+        ("--init", request.init is not None, ("rga", "mgn", "rgs")),
         ("--image-size", request.image_size is not None, ("rga", "rgs")),
         ("--freeze-text", request.freeze_text, ("rga",)),
         ("--reference-loss", request.reference_loss != 0.0, ("rga",)),
@@ -189,7 +189,7 @@ def _train_rga_or_mgn(request: TrainRequest, cfg: TrainConfig) -> None:
                                  image_size=request.image_size, freeze_text=request.freeze_text, init=request.init,
                                  reference_weight=request.reference_loss, flip_augment=request.flip_augment)
     else:
-        result = train_mgn(request.data, request.preset, cfg, export=request.export)
+        result = train_mgn(request.data, request.preset, cfg, export=request.export, init=request.init)
     _echo(f"trained {result.step} steps in {result.seconds:.0f} s; final loss {result.final_loss}")
     if request.export:
         _echo(f"exported {request.export}")

@@ -20,7 +20,7 @@ import numpy as np
 from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.perception import SceneObject
-from ogrg_robot.sim.spec import SceneSpec
+from ogrg_robot.sim.spec import Clutter, SceneSpec
 
 N_ROTATIONS = 6  # the paper's MGN: 6 orientations, 30 degrees apart
 KINDS = ("abs", "rel", "attr_cls", "attr_base")
@@ -161,6 +161,7 @@ class SceneCollector:
         from ogrg_robot.canonical import CanonicalView
 
         self.view = CanonicalView.look_down()
+        self._clutter: tuple[Clutter, ...] = ()  # the scene's, in a randomized domain
 
     def write(self, index: int) -> Path:
         data = self.collect_scene(index)
@@ -218,6 +219,7 @@ class SceneCollector:
             "instructions": np.array(json.dumps(instructions)),
             "grasps": np.array(grasps, dtype=np.float32).reshape(-1, 5),  # u, v, rotation, label, target
             "background": np.int32(spec.background),
+            "domain": np.array(self.cfg.domain),  # training refuses "shifted" scenes: they are for tests only
         }
 
     def _load(self, spec: SceneSpec) -> tuple[RGBDFrame, list[SceneObject]]:
@@ -225,6 +227,8 @@ class SceneCollector:
 
         self.rig.gripper.open()
         self.world.start_case(spec, np.asarray(PANDA_HOME_Q))  # the arm out of the way while the objects settle
+        if self._clutter:
+            self.world.add_clutter(self._clutter)
         frame = self.rig.camera.capture()
         if self.cfg.domain != "clean":
             frame = self.view.apply(frame)
@@ -236,8 +240,10 @@ class SceneCollector:
 
         camera = self.rig.camera
         assert isinstance(camera, SimCamera)  # the simulated rig's
-        apply_domain(camera, sample_domain((self.cfg.seed, index), RANGES[self.cfg.domain], size=(640, 480)))
+        domain = sample_domain((self.cfg.seed, index), RANGES[self.cfg.domain], size=(640, 480))
+        apply_domain(camera, domain)
         camera.reseed((self.cfg.seed, index))  # the noise of scene ``index``, whichever worker draws it
+        self._clutter = domain.clutter
 
     def _grasp_attempts(self, spec: SceneSpec, frame: RGBDFrame, objects: list[SceneObject],
                         rng: np.random.Generator) -> list[list[float]]:

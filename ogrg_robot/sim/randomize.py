@@ -1,6 +1,6 @@
 """Domain randomization of the simulated camera: where it stands, its lens, the light and its noise.
 
-A ``Domain`` is one draw: a camera pose, intrinsics, lighting and depth/RGB noise. ``sample_domain``
+A ``Domain`` is one draw: a camera pose, intrinsics, lighting, depth/RGB noise and clutter. ``sample_domain``
 draws it from ``DomainRanges`` for a seed (a tuple of ints, e.g. (data set seed, scene index)), each
 factor from its own generator ``default_rng([*seed, factor])``: a scene's randomization is a pure
 function of its seed, and switching a factor off (``Factors``) changes no other factor's draw.
@@ -13,13 +13,14 @@ Every pose keeps the workspace in view (``sees_workspace``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import CameraIntrinsics
 from ogrg_robot.sim.camera import Lighting, SimCamera, intrinsics_from_fov, look_at_pose, sees_workspace
+from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y, Clutter
 
 CENTRE = (0.55, 0.0, 0.0)  # the workspace centre on the table, which every camera looks towards
 
@@ -41,6 +42,9 @@ class DomainRanges:
     depth_noise_m: tuple[float, float]  # stereo noise RMS at 0.75 m
     rgb_noise: tuple[float, float]  # Gaussian, in 0..255 grey levels
     blur_px: tuple[float, float]  # Gaussian blur sigma
+    clutter: tuple[int, int] = (0, 0)  # objects no instruction names, dropped among the scene's
+    clutter_meshes: tuple[int, int] = (0, 800)  # which of pybullet_data's random meshes (first, last + 1)
+    clutter_size_m: tuple[float, float] = (0.03, 0.06)  # their longest side
 
 
 TRAINING = DomainRanges(
@@ -48,11 +52,13 @@ TRAINING = DomainRanges(
     vfov_deg=(36.0, 46.0), principal_offset_px=8.0, ambient=(0.45, 0.75), diffuse=(0.2, 0.5),
     specular=(0.0, 0.2), light_tint=0.15, depth_noise_m=(0.0, 0.003), rgb_noise=(0.0, 4.0), blur_px=(0.0, 0.8),
 )
-# Beyond every training range: steeper, farther, a wider lens, dimmer and tinted light, more noise.
+# Beyond every training range: steeper, farther, a wider lens, dimmer and tinted light, more noise, and
+# clutter (which the training scenes have none of) from meshes that training never draws.
 SHIFTED = DomainRanges(
     distance_m=(0.95, 1.05), tilt_deg=(30.0, 38.0), yaw_deg=(-180.0, 180.0), aim_offset_m=0.04,
     vfov_deg=(46.0, 52.0), principal_offset_px=12.0, ambient=(0.3, 0.45), diffuse=(0.5, 0.65),
     specular=(0.2, 0.3), light_tint=0.3, depth_noise_m=(0.003, 0.005), rgb_noise=(4.0, 8.0), blur_px=(0.8, 1.2),
+    clutter=(2, 4), clutter_meshes=(800, 1000),
 )
 RANGES = {"training": TRAINING, "shifted": SHIFTED}
 
@@ -65,7 +71,20 @@ class Factors:
     intrinsics: bool = True
     lighting: bool = True
     depth_noise: bool = True
-    rgb_noise: bool = True
+    rgb_noise: bool = True  # and blur
+    clutter: bool = True
+
+    @classmethod
+    def only(cls, names: str) -> Factors:
+        """The factors named in ``names`` ("pose,lighting"; "all": every one) vary, the others do not."""
+        every = [f.name for f in fields(cls)]
+        if names.strip() == "all":
+            return cls()
+        chosen = [n.strip().replace("-", "_") for n in names.split(",") if n.strip()]
+        unknown = [n for n in chosen if n not in every]
+        if unknown or not chosen:
+            raise OgrgError(f"--vary '{names}': name factors from {', '.join(every)} (comma-separated), or all")
+        return cls(**{n: n in chosen for n in every})
 
 
 @dataclass(frozen=True)
@@ -78,13 +97,15 @@ class Domain:
     depth_noise_m: float
     rgb_noise: float
     blur_px: float
+    clutter: tuple[Clutter, ...] = ()  # dropped by the world (SimWorld.add_clutter), not by the camera
     summary: dict[str, float] = field(default_factory=dict, compare=False)
 
 
 def sample_domain(seed: tuple[int, ...], ranges: DomainRanges = TRAINING, factors: Factors = Factors(),
                   size: tuple[int, int] = (320, 240)) -> Domain:
     """A domain drawn from ``ranges`` for ``seed`` (see the module docstring); ``size``: the image, width x height."""
-    pose_rng, lens_rng, light_rng, noise_rng = (np.random.default_rng([*seed, 7001 + i]) for i in range(4))
+    pose_rng, lens_rng, light_rng, noise_rng, clutter_rng = (np.random.default_rng([*seed, 7001 + i])
+                                                             for i in range(5))
     summary: dict[str, float] = {}
     k = intrinsics_from_fov(*size)
     if factors.intrinsics:
@@ -108,8 +129,16 @@ def sample_domain(seed: tuple[int, ...], ranges: DomainRanges = TRAINING, factor
     depth_noise = float(noise_rng.uniform(*ranges.depth_noise_m)) if factors.depth_noise else 0.0
     rgb_noise = float(noise_rng.uniform(*ranges.rgb_noise)) if factors.rgb_noise else 0.0
     blur = float(noise_rng.uniform(*ranges.blur_px)) if factors.rgb_noise else 0.0
-    summary.update(depth_noise_m=depth_noise, rgb_noise=rgb_noise, blur_px=blur)
-    return Domain(T, k, lighting, depth_noise, rgb_noise, blur, summary)
+    clutter = _sample_clutter(clutter_rng, ranges) if factors.clutter else ()
+    summary.update(depth_noise_m=depth_noise, rgb_noise=rgb_noise, blur_px=blur, clutter=len(clutter))
+    return Domain(T, k, lighting, depth_noise, rgb_noise, blur, clutter, summary)
+
+
+def _sample_clutter(rng: np.random.Generator, ranges: DomainRanges) -> tuple[Clutter, ...]:
+    count = int(rng.integers(ranges.clutter[0], ranges.clutter[1] + 1))
+    return tuple(Clutter(mesh=int(rng.integers(*ranges.clutter_meshes)), x=float(rng.uniform(*WORKSPACE_X)),
+                         y=float(rng.uniform(*WORKSPACE_Y)), yaw=float(rng.uniform(-math.pi, math.pi)),
+                         size_m=float(rng.uniform(*ranges.clutter_size_m))) for _ in range(count))
 
 
 def _sample_pose(rng: np.random.Generator, ranges: DomainRanges, k: CameraIntrinsics,

@@ -24,6 +24,17 @@ class PlacedObject:
 
 
 @dataclass(frozen=True)
+class Clutter:
+    """An object no instruction names: one of pybullet_data's 1000 random meshes (``random_urdfs/NNN``)."""
+
+    mesh: int  # 0..999
+    x: float
+    y: float
+    yaw: float
+    size_m: float  # its longest side
+
+
+@dataclass(frozen=True)
 class SceneSpec:
     objects: tuple[PlacedObject, ...]
     background: int = 0  # texture index; see ogrg_robot.sim.textures

@@ -15,6 +15,7 @@ import math
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from types import ModuleType
 
 import numpy as np
@@ -23,7 +24,7 @@ from ogrg_robot.assets import panda_urdf_path
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.perception import SceneObject
 from ogrg_robot.sim import catalog
-from ogrg_robot.sim.spec import SceneSpec
+from ogrg_robot.sim.spec import Clutter, SceneSpec
 
 TIME_STEP = 1.0 / 240.0
 GRAVITY = -9.81
@@ -76,6 +77,7 @@ class SimWorld:
         self._finalizer = weakref.finalize(self, _disconnect, p, self.client)
         self._steps = 0
         self._placed: list[_Placed] = []
+        self._clutter: list[int] = []  # body ids of objects no instruction names (add_clutter)
         self._texture_ids: dict[int, int] = {}
         self.background: int | None = None
 
@@ -238,9 +240,9 @@ class SimWorld:
     # -- scenes --------------------------------------------------------------------------
 
     def clear_scene(self) -> None:
-        for placed in self._placed:
-            self._p.removeBody(placed.body_id, physicsClientId=self.client)
-        self._placed = []
+        for body in [pl.body_id for pl in self._placed] + self._clutter:
+            self._p.removeBody(body, physicsClientId=self.client)
+        self._placed, self._clutter = [], []
 
     def start_case(self, spec: SceneSpec, q7: Sequence[float] | np.ndarray) -> list[int]:
         """Home the arm to ``q7`` with the fingers open, then load ``spec``: a trial or grasp attempt in a row
@@ -271,9 +273,41 @@ class SimWorld:
         self.step(int(round(min_s / TIME_STEP)))
         check_every = 12
         for _ in range(int((max_s - min_s) / (check_every * TIME_STEP))):
-            if all(self._at_rest(pl.body_id) for pl in self._placed):
+            if all(self._at_rest(body) for body in [pl.body_id for pl in self._placed] + self._clutter):
                 return
             self.step(check_every)
+
+    def add_clutter(self, items: Sequence[Clutter], clearance_m: float = 0.08) -> list[int]:
+        """Drop ``items`` among the scene's objects and let everything settle; returns their body ids.
+
+        They are not scene objects: ``objects()`` leaves them out, so no instruction names them and no
+        check counts them, but the camera sees them and the hand can hit them. An item within
+        ``clearance_m`` of a scene object (or of an item already dropped) is left out, so that clutter never
+        hides a target or stands where it is grasped.
+        """
+        import pybullet_data
+
+        p, c = self._p, self.client
+        taken = [pos[:2] for pos in (p.getBasePositionAndOrientation(pl.body_id, physicsClientId=c)[0]
+                                     for pl in self._placed)]
+        for item in items:
+            if any(math.hypot(item.x - x, item.y - y) < clearance_m for x, y in taken):
+                continue
+            urdf = str(Path(pybullet_data.getDataPath(), "random_urdfs", f"{item.mesh:03d}", f"{item.mesh:03d}.urdf"))
+            orn = p.getQuaternionFromEuler((0.0, 0.0, item.yaw))
+            body = p.loadURDF(urdf, basePosition=(item.x, item.y, 0.1), baseOrientation=orn, physicsClientId=c)
+            lo, hi = p.getAABB(body, physicsClientId=c)
+            longest = max(h - l for h, l in zip(hi, lo))
+            p.removeBody(body, physicsClientId=c)  # loaded again at the size asked for
+            scale = item.size_m / longest
+            body = p.loadURDF(urdf, basePosition=(item.x, item.y, 0.01 + scale * longest), baseOrientation=orn,
+                              globalScaling=scale, physicsClientId=c)
+            p.changeDynamics(body, -1, lateralFriction=LATERAL_FRICTION, rollingFriction=ROLLING_FRICTION,
+                             spinningFriction=SPINNING_FRICTION, restitution=RESTITUTION, physicsClientId=c)
+            self._clutter.append(body)
+            taken.append((item.x, item.y))
+        self.settle()
+        return list(self._clutter)
 
     def _at_rest(self, body: int) -> bool:
         v, w = self._p.getBaseVelocity(body, physicsClientId=self.client)

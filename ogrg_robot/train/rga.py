@@ -55,6 +55,9 @@ class _SceneCache:
         self.records: list[dict] = []
         for path in files:
             with np.load(path) as data:
+                if "domain" in data and str(data["domain"]) == "shifted":
+                    raise OgrgError(f"{path} was collected in the shifted domain, which is for evaluation only: "
+                                    "train on --domain clean or training scenes")
                 x = prepare_frame(data["rgb"], data["depth"], size)
                 seg = letterbox_array(data["segmentation"].astype(np.int32), x.box, nearest=True, fill=-1)
                 self.frames.append(_Frame(x.image, x.depth, seg, x.box))
@@ -201,14 +204,19 @@ def train_grounding(scene_dir: ScenesDirs, preset: str, cfg: TrainConfig, export
     return result
 
 
-def train_mgn(scene_dir: ScenesDirs, preset: str, cfg: TrainConfig, export: Path | None = None) -> TrainResult:
-    """Train the MGN on the executed grasp attempts of collected scenes."""
-    from ogrg_robot.model.checkpoint import save_checkpoint
+def train_mgn(scene_dir: ScenesDirs, preset: str, cfg: TrainConfig, export: Path | None = None,
+              init: Path | None = None) -> TrainResult:
+    """Train the MGN on the executed grasp attempts of collected scenes; ``init``: start from this checkpoint's
+    MGN (to fine-tune it on other data)."""
+    from ogrg_robot.model.checkpoint import load_mgn, save_checkpoint
     from ogrg_robot.model.mgn import MGN
     from ogrg_robot.train.engine import dist_info, train
 
     config = _config(preset, None)
     model = MGN(config.mgn, load_pretrained=not cfg.resume)
+    if init is not None and not cfg.resume:
+        start, _ = load_mgn(init, expect=config)
+        model.load_state_dict(start.state_dict())
     dataset = GraspDataset(scene_dir, config)
     result = train(model, mgn_loss_fn, dataset, cfg, model_config=config.to_dict())
     if export is not None and dist_info().is_main:
