@@ -177,6 +177,17 @@ def label_real_trial(ledger: Ledger, trial_id: str, grounded: bool | None, grasp
     ledger.label(trial_id, grounded=grounded, grasped=grasped)
 
 
+def ignored_words(instruction: str) -> tuple[str, ...]:
+    """The words the parser read and dropped ("directly", "please"); none for a text it cannot read (a model
+    given free text grounds it on its own)."""
+    from ogrg_robot import language
+
+    try:
+        return language.parse(instruction).ignored
+    except OgrgError:
+        return ()
+
+
 def describe_rig(config: RigConfig) -> str:
     return "simulated Panda with a soft gripper" if not config.is_real else f"real rig from {config.source}"
 
@@ -204,6 +215,8 @@ def run_trial_command(request: TrialRequest) -> int:
         ledger = Ledger(paths.ledger_path(root))
         services = trial_services(rig, choice, request, ledger, root)
         typer.echo(f"rig: {rig.name} ({describe_rig(rig.config)}); method: {method_name(services)}")
+        if ignored := ignored_words(request.instruction):
+            typer.echo(f"ignored words (they do not change the object): {', '.join(ignored)}")
         if rig.is_real:
             typer.echo(f"speed scale {rig.config.speed_scale:.2f}; workspace {rig.config.workspace.lo} .. "
                        f"{rig.config.workspace.hi} m" + ("; DRY RUN: no motion" if request.dry_run else ""))

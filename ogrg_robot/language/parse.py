@@ -2,11 +2,26 @@
 
 from __future__ import annotations
 
+import difflib
 import re
 from dataclasses import dataclass
 
 from ogrg_robot.errors import OgrgError
-from ogrg_robot.language.query import EXAMPLE, Cell, Extreme, Noun, Query, Relation
+from ogrg_robot.language import words
+from ogrg_robot.language.query import (
+    EXAMPLE,
+    Between,
+    Cell,
+    Extreme,
+    FromRobot,
+    Noun,
+    Ordinal,
+    Query,
+    Relation,
+    Spoken,
+    Superlative,
+    Where,
+)
 from ogrg_robot.sim import catalog
 
 # --- vocabulary -------------------------------------------------------------------------------
@@ -37,8 +52,37 @@ FILLER_PHRASES = (("can", "you"), ("could", "you"), ("would", "you"), ("thank", 
 # Generated wordings of each relation (the first is the canonical one).
 
 
-def _lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
+def _spoken_lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
+    """What people say beyond the generator's words (``words``): words the generator never writes, or (please,
+    me, thanks) writes with the same meaning."""
     lex: dict[tuple[str, ...], tuple[str, str]] = {}
+    for w in (*words.MORE_FILLER, *words.IGNORED):
+        lex[(w,)] = ("filler", w)
+    for phrase in words.MORE_FILLER_PHRASES:
+        lex[phrase] = ("filler", " ".join(phrase))
+    lex[("in", "front", "of")] = ("rel", "below")  # towards the robot: the image's bottom
+    lex[("behind",)] = ("rel", "above")
+    for w in words.FAR_WORDS:
+        lex[(w,)] = ("rel", "farthest")
+    lex[("between",)] = ("between", "between")
+    lex[("and",)] = ("and", "and")
+    for w in words.ROBOT_WORDS:
+        lex[(w,)] = ("robot", w)
+    for w, v in words.FRONT_BACK.items():
+        lex[(w,)] = ("side", v)
+    for w, rank in words.ORDINALS.items():
+        lex[(w,)] = ("ordinal", str(rank))
+    for w in words.SUPERLATIVES:
+        lex[(w,)] = ("superlative", w)
+    for w in words.GROUPS:
+        lex[(w,)] = ("group", w)
+    for w, c in words.SYNONYMS.items():
+        lex[(w,)] = ("category", c)
+    return lex
+
+
+def _lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
+    lex = _spoken_lexicon()  # first, so that a generated word keeps its meaning even if a table took it
     for w in FILLER:
         lex[(w,)] = ("filler", w)
     for phrase in FILLER_PHRASES:
@@ -72,6 +116,9 @@ def _lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
 
 LEXICON = _lexicon()
 MAX_PHRASE = max(len(k) for k in LEXICON)
+KNOWN_WORDS = {w for key in LEXICON for w in key}
+IGNORED_KEYS = {(w,) for w in words.IGNORED} | set(words.IGNORED_PHRASES)
+NOUN_KINDS = ("category", "colour", "shape", "group", "noun")
 COLOUR_CATEGORIES = {c for c in CATEGORIES if c in COLOUR_WORDS}  # "orange": a colour, or the fruit
 
 
@@ -80,10 +127,13 @@ class _Span:
     kind: str
     value: str
     words: str
+    ignored: bool = False  # read, and dropped as not changing the target ("directly", "please")
 
 
 def _tokens(text: str) -> list[str]:
-    return re.findall(r"[a-z]+", text.lower())
+    tokens = re.findall(r"[a-z]+", words.expand_contractions(text))
+    # Plurals of known words read as the words ("boxes", "cups"); known words stay as they are.
+    return [t if t in KNOWN_WORDS else words.singular(t, KNOWN_WORDS) or t for t in tokens]
 
 
 def _lex(tokens: list[str]) -> list[_Span]:
@@ -93,12 +143,17 @@ def _lex(tokens: list[str]) -> list[_Span]:
             key = tuple(tokens[i:i + n])
             if key in LEXICON:
                 kind, value = LEXICON[key]
-                spans.append(_Span(kind, value, " ".join(key)))
+                spans.append(_Span(kind, value, " ".join(key), ignored=key in IGNORED_KEYS))
                 i += n
                 break
         else:
             spans.append(_Span("unknown", tokens[i], tokens[i]))
             i += 1
+    for j, s in enumerate(spans):
+        # "right below the sponge" stresses the relation; "the right" and "right of" name a side.
+        if (s.words == words.EMPHASIS and j + 1 < len(spans) and spans[j + 1].kind in ("rel", "between")
+                and (j == 0 or spans[j - 1].words != "the")):
+            s.kind, s.value, s.ignored = "filler", s.words, True
     return spans
 
 
@@ -108,37 +163,87 @@ def _known_categories() -> str:
 
 def _noun(spans: list[_Span], role: str) -> tuple[Noun, list[str]]:
     """The attributes said in ``spans``; also the unknown words, for the caller's message."""
-    nounish = [s for s in spans if s.kind in ("category", "shape", "noun")]
+    nounish = [s for s in spans if s.kind in ("category", "shape", "group", "noun")]
     # English puts the head noun last: "orange" before another noun is a colour ("the orange
     # screwdriver", "the orange sphere"); as the head it is the fruit ("the orange").
     for s in nounish[:-1]:
         if s.kind == "category" and s.value in COLOUR_CATEGORIES:
             s.kind, s.value = "colour", COLOUR_WORDS[s.value]
-    values: dict[str, set[str]] = {"category": set(), "colour": set(), "shape": set()}
+    values: dict[str, set[str]] = {"category": set(), "colour": set(), "shape": set(), "group": set()}
     for s in spans:
         if s.kind in values:
             values[s.kind].add(s.value)
+    if values["category"] and values["group"] and values["category"] <= words.GROUPS[min(values["group"])]:
+        values["group"] = set()  # "the soup can" said as "the soup tin": the category says it all
+    elif values["category"] and values["group"]:
+        values["category"] |= values.pop("group")
+    unknown = [s.words for s in spans if s.kind == "unknown"]
     for kind, found in values.items():
-        if len(found) > 1:
+        if len(found) > 1 and not unknown:  # an unknown word is the first thing to fix ("benath the sponge")
             listed = " and ".join(sorted(found))
             raise OgrgError(f"the {role} is given two {kind}s ({listed}); name one object, "
                             f"and relate it to another with e.g. 'below the sponge'")
-    unknown = [s.words for s in spans if s.kind == "unknown"]
-    noun = Noun(*(next(iter(values[k]), None) for k in ("category", "colour", "shape")))
+    noun = Noun(*(next(iter(values.get(k, ())), None) for k in ("category", "colour", "shape", "group")))
     return noun, unknown
 
 
+def _suggestions() -> dict[str, str]:
+    """Each word an instruction may say that changes the target -> what to suggest for a word like it."""
+    said = [*CATEGORIES, *COLOUR_WORDS, *SHAPE_WORDS, *words.GROUPS, *ROW_WORDS, *COL_WORDS, *CENTRE_WORDS,
+            *EXTREME_WORDS, *REL_SINGLE, "behind", "between", "front", *words.FAR_WORDS, *words.ORDINALS,
+            *words.SUPERLATIVES]
+    return {w: w for w in said} | dict(words.SYNONYMS)
+
+
+SUGGESTIONS = _suggestions()
+
+
+def _did_you_mean(unknown: list[str]) -> str:
+    """"; did you mean 'mustard bottle'?" for the first unknown word close to a known one, else ""."""
+    for word in unknown:
+        close = difflib.get_close_matches(word, SUGGESTIONS, n=1, cutoff=0.7)
+        if close:
+            return f"; did you mean '{SUGGESTIONS[close[0]]}'?"
+    return ""
+
+
 def _unknown_error(unknown: list[str], noun: Noun) -> OgrgError:
-    words = " ".join(unknown)
+    said = " ".join(unknown)
+    hint = _did_you_mean(unknown)
     if not noun.said:
-        return OgrgError(f"no object in the catalog matches '{words}'; known categories: {_known_categories()}")
+        return OgrgError(f"no object in the catalog matches '{said}'{hint}; known categories: {_known_categories()}")
+    tail = hint or f"; colours: {', '.join(catalog.COLOURS)}; shapes: {', '.join(SHAPES)}"
     return OgrgError(
-        f"'{words}' is not a colour, shape, category, position or relation that the instruction language knows; "
-        f"colours: {', '.join(catalog.COLOURS)}; shapes: {', '.join(SHAPES)}"
+        f"'{said}' is not a colour, shape, category, position or relation that the instruction language knows{tail}"
     )
 
 
-def _position(spans: list[_Span]) -> Cell | Extreme | None:
+def _ranked(spans: list[_Span]) -> Ordinal | Superlative | Extreme | None:
+    """"the second bottle from the left", "the biggest box", "the front cup"; None when none is said."""
+    ordinals = [s for s in spans if s.kind == "ordinal"]
+    superlatives = [s for s in spans if s.kind == "superlative"]
+    if not (ordinals or superlatives or any(s.kind == "side" for s in spans)):
+        return None
+    sides = [s.value for s in spans if s.kind in ("extreme", "row", "col", "side")]
+    said = [s.words for s in spans if s.kind in ("extreme", "row", "col", "side", "centre", "rowword", "colword",
+                                                  "ordinal", "superlative")]
+    bad = OgrgError(f"cannot read the position '{' '.join(said)}'; say e.g. 'the second bottle from the left', "
+                    f"'the biggest box' or 'the front cup'")
+    if superlatives:
+        if len(said) > 1:
+            raise bad
+        return Superlative(*words.SUPERLATIVES[superlatives[0].words])
+    if len(sides) != 1 or len(said) != len(ordinals) + 1 or len(ordinals) > 1:
+        raise bad
+    if not ordinals:  # "the front cup", "the cup at the back"
+        return Extreme(sides[0])
+    return Ordinal(sides[0], int(ordinals[0].value))
+
+
+def _position(spans: list[_Span]) -> Cell | Extreme | Ordinal | Superlative | None:
+    ranked = _ranked(spans)
+    if ranked is not None:
+        return ranked
     kinds = [s.kind for s in spans]
     extremes = [s.value for s in spans if s.kind == "extreme"]
     rows = [s.value for s in spans if s.kind == "row"]
@@ -198,9 +303,18 @@ def _split_relation(spans: list[_Span]) -> tuple[list[_Span], str | None, list[_
             kept.append(spans[i])
         i += 1
     spans = kept
+    # "the biggest of the boxes", "the leftmost of the cups": "of" picks from a group, relates nothing.
+    spans = [s for i, s in enumerate(spans)
+             if not (s.kind == "of" and i > 0 and spans[i - 1].kind in ("ordinal", "superlative", "extreme", "noun"))]
     found: list[tuple[int, int, str]] = []  # (start, end of the relation words, direction)
     for i, s in enumerate(spans):
-        if s.kind == "rel":
+        if (s.kind == "rel" and s.value in ("nearest", "farthest") and i + 1 < len(spans)
+                and spans[i + 1].kind in NOUN_KINDS and not any(x.kind in NOUN_KINDS for x in spans[:i])):
+            # An adjective before the noun ("the nearest bottle", "the far cup"): from the robot.
+            found.append((i, i + 1, f"robot_{s.value}"))
+        elif s.kind == "between":
+            found.append((i, len(spans), "between"))
+        elif s.kind == "rel":
             end = i + 1
             while end < len(spans) and spans[end].kind == "filler" and spans[end].value == "to":
                 end += 1
@@ -228,7 +342,58 @@ def _split_relation(spans: list[_Span]) -> tuple[list[_Span], str | None, list[_
         raise OgrgError("the instruction relates the object to more than one reference; "
                         "use one, e.g. 'the cup below the sponge'")
     start, end, direction = found[0]
+    if direction.startswith("robot_"):
+        rest = spans[end:]
+        for j, s in enumerate(rest):  # "the closest cup to the sponge": to that object, not the robot
+            if s.value in ("to", "from") and any(x.kind in NOUN_KINDS for x in rest[j + 1:]):
+                return spans[:start] + rest[:j], direction.removeprefix("robot_"), rest[j + 1:]
+        return spans[:start] + rest, direction, []
+    if direction == "between":
+        return spans[:start], direction, spans[start + 1:]
     return spans[:start], direction, spans[end:]
+
+
+def _one_object(spans: list[_Span]) -> None:
+    if any(s.kind == "and" for s in spans):
+        raise OgrgError("the instruction names more than one object ('and'); name one, e.g. 'the red cup', "
+                        "or place it with 'between the sponge and the apple'")
+
+
+def _reference_noun(spans: list[_Span]) -> Noun:
+    """A reference object, by colour, shape or category."""
+    ref, unknown = _noun(spans, "reference object")
+    if unknown:
+        raise OgrgError(f"{_unknown_error(unknown, ref)} (in the reference object)")
+    if _position(spans) is not None:
+        raise OgrgError("name the reference object by colour, shape or category, without a position, "
+                        "e.g. 'below the green sponge'")
+    return ref
+
+
+def _between(spans: list[_Span]) -> Between:
+    ands = [i for i, s in enumerate(spans) if s.kind == "and"]
+    if len(ands) != 1:
+        raise OgrgError("say between which two objects, e.g. 'the cup between the sponge and the apple'")
+    first, second = (_reference_noun(part) for part in (spans[:ands[0]], spans[ands[0] + 1:]))
+    if not (first.said and second.said):
+        raise OgrgError("name both objects of 'between' by colour or category, "
+                        "e.g. 'the cup between the sponge and the apple'")
+    return Between(first, second)
+
+
+def _from_robot(direction: str, ref_spans: list[_Span]) -> FromRobot | None:
+    """"closest to me", "nearest the robot", "the cup farthest away": a relation to the robot; None otherwise."""
+    if any(s.kind not in ("filler", "robot") for s in ref_spans):
+        return None  # an object (or anything else) is said after the relation word
+    speaker = [s for s in ref_spans if s.kind == "robot" or s.words in words.SPEAKER_WORDS]
+    if not speaker and direction not in ("nearest", "farthest"):
+        return None  # "the cup below": no reference said
+    if direction not in ("nearest", "below", "farthest", "above"):
+        raise OgrgError("relate the object to another object, or say 'closest to the robot' "
+                        "or 'farthest from the robot'")
+    for s in speaker:
+        s.ignored = False  # "me" says who: it is not dropped
+    return FromRobot(nearest=direction in ("nearest", "below"))
 
 
 def parse(text: str) -> Query:
@@ -239,26 +404,30 @@ def parse(text: str) -> Query:
     if not meaningful:
         raise OgrgError(f"the instruction is empty: say which object to pick, e.g. '{EXAMPLE}'")
     target_spans, direction, ref_spans = _split_relation(spans)
+    _one_object(target_spans if direction == "between" else spans)
     noun, unknown = _noun(target_spans, "object")
     position = _position(target_spans)
     if unknown:
         raise _unknown_error(unknown, noun)
+
+    def query(where: Where | Spoken | None) -> Query:
+        return Query(noun, where, tuple(s.words for s in spans if s.ignored))
+
     if direction is None:
         if not noun.said and position is None and not any(s.kind == "noun" for s in target_spans):
             raise OgrgError(f"the instruction names no object: say which object to pick, e.g. '{EXAMPLE}'")
-        return Query(noun, position)
+        return query(position)
     if position is not None:
         raise OgrgError("the instruction gives both a workspace position and a reference object; "
                         "use one, e.g. 'the top left cup' or 'the cup below the sponge'")
-    ref, ref_unknown = _noun(ref_spans, "reference object")
-    if ref_unknown:
-        err = _unknown_error(ref_unknown, ref)
-        raise OgrgError(f"{err} (in the reference object)")
-    if _position(ref_spans) is not None:
-        raise OgrgError("name the reference object by colour, shape or category, without a position, "
-                        "e.g. 'below the green sponge'")
+    if direction.startswith("robot_"):
+        return query(FromRobot(nearest=direction == "robot_nearest"))
+    if direction == "between":
+        return query(_between(ref_spans))
+    robot = _from_robot(direction, ref_spans)
+    if robot is not None:
+        return query(robot)
+    ref = _reference_noun(ref_spans)
     if not ref.said:
         raise OgrgError(f"say which object the target is relative to, e.g. '{EXAMPLE}'")
-    return Query(noun, Relation(direction, ref))
-
-
+    return query(Relation(direction, ref))

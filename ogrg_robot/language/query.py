@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from ogrg_robot.language.words import GROUPS, ORDINALS
 from ogrg_robot.sim import catalog
 from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
 
@@ -46,22 +47,24 @@ class Noun:
     category: str | None = None
     colour: str | None = None
     shape: str | None = None
+    group: str | None = None  # a key of words.GROUPS: a word for several categories ("box", "fruit")
 
     @property
     def said(self) -> bool:
-        return any(v is not None for v in (self.category, self.colour, self.shape))
+        return any(v is not None for v in (self.category, self.colour, self.shape, self.group))
 
     def matches(self, name: str) -> bool:
         obj = catalog.get(name)
         return (
             (self.category is None or obj.category == self.category)
+            and (self.group is None or obj.category in GROUPS[self.group])
             and (self.colour is None or obj.colour == self.colour)
             and (self.shape is None or obj.shape == self.shape)
         )
 
     def text(self) -> str:
-        words = [w for w in (self.colour, self.shape, self.category) if w is not None]
-        if self.category is None:
+        words = [w for w in (self.colour, self.shape, self.category or self.group) if w is not None]
+        if self.category is None and self.group is None:
             words.append("object")
         return " ".join(words)
 
@@ -88,26 +91,83 @@ class Extreme:
 
 @dataclass(frozen=True)
 class Relation:
-    direction: str  # a key of SECTORS, or "nearest"
+    direction: str  # a key of SECTORS, "nearest", or "farthest" (which only people say)
     reference: Noun
 
     def text(self) -> str:
-        word = "nearest to" if self.direction == "nearest" else REL_WORDS[self.direction][0]
+        word = {"nearest": "nearest to", "farthest": "farthest from"}.get(self.direction)
+        word = word or REL_WORDS[self.direction][0]
         return f"{word} the {self.reference.text()}"
 
 
-Where = Cell | Extreme | Relation
+Where = Cell | Extreme | Relation  # what the generator writes and where_scores reads
+
+
+# --- what only people say (the generator writes none of these) ----------------------------------
+
+
+@dataclass(frozen=True)
+class FromRobot:
+    """The candidate nearest to (or farthest from) the robot's base: "closest to me", "the far one"."""
+
+    nearest: bool
+
+    def text(self) -> str:
+        return "nearest to the robot" if self.nearest else "farthest from the robot"
+
+
+@dataclass(frozen=True)
+class Ordinal:
+    """The rank-th candidate counted from a side: "the second bottle from the left"."""
+
+    side: str  # left, right, top, bottom
+    rank: int  # 1 = the extreme one
+
+    def word(self) -> str:
+        return next((w for w, r in ORDINALS.items() if r == self.rank), f"number {self.rank}")
+
+
+@dataclass(frozen=True)
+class Superlative:
+    """The candidate with the most (or least) of a catalog measure: "the biggest box", "the tallest one"."""
+
+    measure: str  # size (volume) or height
+    most: bool
+
+    def word(self) -> str:
+        return {("size", True): "biggest", ("size", False): "smallest", ("height", True): "tallest",
+                ("height", False): "shortest"}[(self.measure, self.most)]
+
+
+@dataclass(frozen=True)
+class Between:
+    """The candidate between two reference objects: "the cup between the sponge and the apple"."""
+
+    first: Noun
+    second: Noun
+
+    def text(self) -> str:
+        return f"between the {self.first.text()} and the {self.second.text()}"
+
+
+Spoken = FromRobot | Ordinal | Superlative | Between
 
 
 @dataclass(frozen=True)
 class Query:
     noun: Noun
-    where: Where | None = None
+    where: Where | Spoken | None = None
+    # Words read and dropped because they do not change the target ("directly", "please"), in order.
+    ignored: tuple[str, ...] = field(default=(), compare=False)
 
     def text(self) -> str:
         """A canonical wording, for messages."""
         if isinstance(self.where, Extreme):
             return f"the {self.where.side}most {self.noun.text()}"
+        if isinstance(self.where, Superlative):
+            return f"the {self.where.word()} {self.noun.text()}"
+        if isinstance(self.where, Ordinal):
+            return f"the {self.where.word()} {self.noun.text()} from the {self.where.side}"
         base = f"the {self.noun.text()}"
         return base if self.where is None else f"{base} {self.where.text()}"
 

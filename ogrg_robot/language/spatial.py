@@ -7,7 +7,21 @@ from typing import Sequence
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.language.parse import parse
-from ogrg_robot.language.query import DEFAULT_WORKSPACE, Cell, Extreme, Query, Relation, Where, Workspace2D
+from ogrg_robot.language.query import (
+    DEFAULT_WORKSPACE,
+    Between,
+    Cell,
+    Extreme,
+    FromRobot,
+    Noun,
+    Ordinal,
+    Query,
+    Relation,
+    Spoken,
+    Superlative,
+    Where,
+    Workspace2D,
+)
 from ogrg_robot.perception import SceneObject
 from ogrg_robot.sim import catalog
 
@@ -90,7 +104,70 @@ def where_scores(where: Where, positions: Sequence[Sequence[float]], p_ref: Sequ
     assert p_ref is not None
     if where.direction == "nearest":
         return nearest_scores(p_ref, positions)
+    if where.direction == "farthest":
+        return farthest_scores(p_ref, positions)
     return [sector_score(p_ref, p, where.direction) for p in positions]
+
+
+# --- what only people say: resolve reads these, the generator writes none ---------------------
+
+ROBOT_BASE = (0.0, 0.0)  # base frame origin: "closest to me" / "to the robot" (the speaker stands at the robot)
+
+
+def farthest_scores(p_ref: Sequence[float], positions: Sequence[Sequence[float]]) -> list[float]:
+    """Per candidate: how much farther (m) from ``p_ref`` it is than every other candidate."""
+    d = [math.hypot(p[0] - p_ref[0], p[1] - p_ref[1]) for p in positions]
+    return [di - max((o for j, o in enumerate(d) if j != i), default=-math.inf) for i, di in enumerate(d)]
+
+
+def ordinal_scores(positions: Sequence[Sequence[float]], side: str, rank: int) -> list[float]:
+    """Per candidate: > 0 for the rank-th from ``side`` (its gap (m) to its neighbours in that order), else < 0."""
+    coords = [_side_coord(p, side) for p in positions]
+    order = sorted(range(len(coords)), key=lambda i: -coords[i])
+    out = [-math.inf] * len(coords)
+    if rank <= len(order):
+        i = order[rank - 1]
+        before = coords[order[rank - 2]] - coords[i] if rank >= 2 else math.inf
+        after = coords[i] - coords[order[rank]] if rank < len(order) else math.inf
+        out[i] = min(before, after)  # 0 when tied with a neighbour: no rank-th then
+    return out
+
+
+def size_of(name: str, measure: str) -> float:
+    """The catalog object's volume (m^3) or height (m)."""
+    obj = catalog.get(name)
+    if measure == "height":
+        return obj.height
+    r = obj.size[0]
+    if obj.geometry == "box":
+        return obj.size[0] * obj.size[1] * obj.size[2]
+    if obj.geometry == "cylinder":
+        return math.pi * r * r * obj.size[1]
+    if obj.geometry == "sphere":
+        return 4 / 3 * math.pi * r ** 3
+    return math.pi * r * r * (obj.size[1] + 4 / 3 * r)  # capsule
+
+
+def superlative_scores(names: Sequence[str], where: Superlative) -> list[float]:
+    """Per candidate: how much more (or less) of the measure it has than every other candidate."""
+    sign = 1.0 if where.most else -1.0
+    v = [sign * size_of(n, where.measure) for n in names]
+    return [vi - max((o for j, o in enumerate(v) if j != i), default=-math.inf) for i, vi in enumerate(v)]
+
+
+def between_scores(p_a: Sequence[float], p_b: Sequence[float], positions: Sequence[Sequence[float]]) -> list[float]:
+    """Per candidate: > 0 when it lies beside the segment a-b (its projection inside it, its distance from it under
+    half its length) and its detour a -> it -> b is shorter than every other candidate's; the smallest margin (m)."""
+    ab = math.hypot(p_b[0] - p_a[0], p_b[1] - p_a[1])
+    inside, detour = [], []
+    for p in positions:
+        pa, pb = math.hypot(p[0] - p_a[0], p[1] - p_a[1]), math.hypot(p[0] - p_b[0], p[1] - p_b[1])
+        t = ((p[0] - p_a[0]) * (p_b[0] - p_a[0]) + (p[1] - p_a[1]) * (p_b[1] - p_a[1])) / max(ab, 1e-9)
+        lateral = math.sqrt(max(pa * pa - t * t, 0.0))
+        inside.append(min(t, ab - t, ab / 2 - lateral))
+        detour.append(pa + pb - ab)
+    return [min(inside[i], min((o for j, o in enumerate(detour) if j != i), default=math.inf) - detour[i])
+            for i in range(len(positions))]
 
 
 
@@ -112,10 +189,15 @@ def _scene_summary(objects: Sequence[SceneObject]) -> str:
     return "the scene holds: " + ", ".join(f"{k} x{n}" if n > 1 else k for k, n in sorted(counts.items()))
 
 
-def _reference(query: Query, objects: Sequence[SceneObject]) -> SceneObject | None:
-    if not isinstance(query.where, Relation):
-        return None
-    ref = query.where.reference
+def _references(query: Query, objects: Sequence[SceneObject]) -> list[SceneObject]:
+    if isinstance(query.where, Relation):
+        return [_reference(query.where.reference, objects)]
+    if isinstance(query.where, Between):
+        return [_reference(query.where.first, objects), _reference(query.where.second, objects)]
+    return []
+
+
+def _reference(ref: Noun, objects: Sequence[SceneObject]) -> SceneObject:
     matches = [o for o in objects if ref.matches(o.name)]
     if not matches:
         raise OgrgError(f"no {ref.text()} in the scene to relate to ({_scene_summary(objects)})")
@@ -126,9 +208,25 @@ def _reference(query: Query, objects: Sequence[SceneObject]) -> SceneObject | No
 
 
 def candidates(query: Query, objects: Sequence[SceneObject]) -> tuple[list[SceneObject], SceneObject | None]:
-    """The objects the noun selects (never the reference), and the reference object."""
-    ref = _reference(query, objects)
-    return [o for o in objects if query.noun.matches(o.name) and o is not ref], ref
+    """The objects the noun selects (never a reference), and the (first) reference object."""
+    refs = _references(query, objects)
+    if len(refs) == 2 and refs[0] is refs[1]:
+        raise OgrgError("'between' needs two different objects, e.g. 'the cup between the sponge and the apple'")
+    return [o for o in objects if query.noun.matches(o.name) and all(o is not r for r in refs)], \
+        (refs[0] if refs else None)
+
+
+def spoken_scores(where: Spoken, cands: Sequence[SceneObject], objects: Sequence[SceneObject]) -> list[float]:
+    """The signed score of each candidate for what only people say (> 0: satisfies it)."""
+    positions = [o.position for o in cands]
+    if isinstance(where, FromRobot):
+        return (nearest_scores if where.nearest else farthest_scores)(ROBOT_BASE, positions)
+    if isinstance(where, Ordinal):
+        return ordinal_scores(positions, where.side, where.rank)
+    if isinstance(where, Superlative):
+        return superlative_scores([o.name for o in cands], where)
+    a, b = (_reference(n, objects) for n in (where.first, where.second))
+    return between_scores(a.position, b.position, positions)
 
 
 def scores(query: Query, objects: Sequence[SceneObject],
@@ -137,6 +235,8 @@ def scores(query: Query, objects: Sequence[SceneObject],
     cands, ref = candidates(query, objects)
     if query.where is None:
         return cands, [math.inf] * len(cands)
+    if isinstance(query.where, (FromRobot, Ordinal, Superlative, Between)):
+        return cands, spoken_scores(query.where, cands, objects)
     p_ref = ref.position if ref is not None else None
     return cands, where_scores(query.where, [o.position for o in cands], p_ref, workspace)
 
@@ -150,6 +250,9 @@ def resolve(text: str, objects: Sequence[SceneObject], workspace: Workspace2D = 
         other = " other than the reference" if any(query.noun.matches(o.name) for o in objects) else ""
         raise OgrgError(f"no {noun}{other} in the scene ({_scene_summary(objects)})")
     chosen = [o for o, v in zip(cands, s) if v > 0]
+    if not chosen and isinstance(query.where, (Superlative, Ordinal)) and sum(v == 0 for v in s) > 1:
+        raise OgrgError(f"{sum(v == 0 for v in s)} objects tie for '{query.text()}'; "
+                        "add a colour, position or a reference object")
     if not chosen:
         raise OgrgError(f"no {query.text().removeprefix('the ')} ({_scene_summary(objects)})")
     if len(chosen) > 1:
