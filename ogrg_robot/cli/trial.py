@@ -67,6 +67,7 @@ class TrialRequest:
     grasped: bool | None
     data_dir: Path | None
     sim: bool = False  # a real rig's file run in simulation (its calibrated camera pose)
+    no_input: bool = False  # never ask (which object, where several match): refuse instead
 
 
 def trial(
@@ -92,6 +93,8 @@ def trial(
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Perceive, ground, plan and record; do not move.")] = False,
     yes: Annotated[bool, typer.Option(
         "--yes", "-y", help="Real rigs: skip the confirmation before the first motion.")] = False,
+    no_input: Annotated[bool, typer.Option(
+        "--no-input", help="Never ask which object where several match the instruction: refuse instead.")] = False,
     view: Annotated[bool, typer.Option("--view", help="Also stream to a live rerun viewer.")] = False,
     operator: Annotated[str, typer.Option(help="Who runs the trial (for the ledger).")] = "",
     grounded: Annotated[str | None, typer.Option(
@@ -110,7 +113,7 @@ def trial(
                                    region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
                                    input_view=input_view),
         dry_run=dry_run, assume_yes=yes, view=view, operator=operator, grounded=yes_no(grounded, "grounded"),
-        grasped=yes_no(grasped, "grasped"), data_dir=data_dir, sim=sim)
+        grasped=yes_no(grasped, "grasped"), data_dir=data_dir, sim=sim, no_input=no_input)
     raise typer.Exit(run_trial_command(request))
 
 
@@ -188,6 +191,34 @@ def ignored_words(instruction: str) -> tuple[str, ...]:
         return ()
 
 
+def clarified(instruction: str, rig: Rig, ask: bool) -> str:
+    """Where ``instruction`` names several objects of a simulated scene and ``ask``: words for the one the user picks
+    from a numbered list; else ``instruction`` (the trial then refuses an ambiguous one in one line)."""
+    if not ask or rig.truth is None:  # real rigs: the candidates would have to come from perception
+        return instruction
+    from ogrg_robot.language import clarify
+    from ogrg_robot.sim import catalog
+
+    objects = rig.truth.objects()
+    try:
+        found = clarify.matching(instruction, objects)
+    except OgrgError:
+        return instruction  # the trial refuses it with the parser's own message
+    if len(found) < 2:
+        return instruction
+    typer.echo(f"'{instruction}' matches {len(found)} objects:")
+    for number, o in enumerate(found, 1):
+        typer.echo(f"  {number}: the {catalog.get(o.name).category} ({clarify.where_said(o.position)})")
+    number = 0
+    while not 1 <= number <= len(found):
+        number = typer.prompt(f"which one? (1-{len(found)})", type=int)
+    text = clarify.naming(objects, found[number - 1].instance_id)
+    if text is None:
+        raise OgrgError(f"no instruction names object {number} alone; add a colour or a reference object")
+    typer.echo(f"clarified: {text}")
+    return text
+
+
 def describe_rig(config: RigConfig) -> str:
     return "simulated Panda with a soft gripper" if not config.is_real else f"real rig from {config.source}"
 
@@ -220,7 +251,8 @@ def run_trial_command(request: TrialRequest) -> int:
         if rig.is_real:
             typer.echo(f"speed scale {rig.config.speed_scale:.2f}; workspace {rig.config.workspace.lo} .. "
                        f"{rig.config.workspace.hi} m" + ("; DRY RUN: no motion" if request.dry_run else ""))
-        outcome = run_trial(rig, services, request.instruction, dry_run=request.dry_run,
+        instruction = clarified(request.instruction, rig, ask=not request.no_input and sys.stdin.isatty())
+        outcome = run_trial(rig, services, instruction, dry_run=request.dry_run,
                             scene_id=f"{request.scene}:{request.seed}")
         if rig.truth is not None and outcome.target is not None:
             names = {o.instance_id: o.name for o in rig.truth.objects()}
