@@ -29,21 +29,32 @@ case $MODEL in
   *) echo "MODEL is v1 or shipped, got '$MODEL'" >&2; exit 2 ;;
 esac
 
-run() {  # run NAME VIEW EVAL-ARGS...
-  local name=$1 view=$2; shift 2
-  [ -f "$out/$name-$view.json" ] || $P --input-view "$view" "$@" --json "$out/$name-$view.json"
-}
+ROWS=(  # name | eval arguments
+  "sim|"
+  "d435-noise|--rig rigs/shifts/d435-noise.toml"
+  "d435-noise-4mm|--rig rigs/shifts/d435-noise-4mm.toml"
+  "high|--rig rigs/shifts/high.toml"
+  "yaw10|--rig rigs/shifts/yaw10.toml"
+  "tilt15|--rig rigs/shifts/tilt15.toml"
+  "tilt30|--rig rigs/shifts/tilt30.toml"
+  "sim-tilted|--rig rigs/sim-tilted.toml"
+  "sim-tilted-30|--rig rigs/sim-tilted-30.toml"
+  "shifted-pose|--domain shifted --vary pose"
+  "shifted-intrinsics|--domain shifted --vary intrinsics"
+  "shifted-lighting|--domain shifted --vary lighting"
+  "shifted-depth_noise|--domain shifted --vary depth_noise"
+  "shifted-rgb_noise|--domain shifted --vary rgb_noise"
+  "shifted-clutter|--domain shifted --vary clutter"
+  "domain-shifted|--domain shifted"
+)
+ONLY=${ONLY:-}  # e.g. ONLY="sim tilt30 domain-shifted": just those rows
 for view in $views; do
-  [ $view = canonical ] && run sim canonical  # the training camera: both views are the same frame
-  for rig in d435-noise d435-noise-4mm high yaw10 tilt15 tilt30; do
-    run $rig $view --rig rigs/shifts/$rig.toml
+  for row in "${ROWS[@]}"; do
+    name=${row%%|*}; args=${row#*|}
+    [ -n "$ONLY" ] && [[ " $ONLY " != *" $name "* ]] && continue
+    [ $view = camera ] && { [ $name = sim ] || [[ $name == shifted-* ]]; } && continue  # the same frame / not run
+    # shellcheck disable=SC2086  # the arguments split on purpose
+    [ -f "$out/$name-$view.json" ] || $P --input-view $view $args --json "$out/$name-$view.json"
   done
-  for rig in sim-tilted sim-tilted-30; do
-    run $rig $view --rig rigs/$rig.toml
-  done
-  run domain-shifted $view --domain shifted
-done
-for factor in pose intrinsics lighting depth_noise rgb_noise clutter; do
-  run shifted-$factor canonical --domain shifted --vary $factor
 done
 # The depth median of the canonical view was chosen on validation cases (seed 2000) of the D435-noise rig.
