@@ -3,13 +3,13 @@
 # lens, light and noise drawn from the training ranges of ogrg_robot/sim/randomize.py, frames stored as the
 # canonical view), mixed with clean scenes the shipped models were trained on, so the clean figures hold.
 # Resumable: collect skips written scenes, train --resume continues; outputs under runs/ (git-ignored).
-# About 1.5 hours on 2 idle cores (collection 45 min, the grounder 35 min, the MGN 5 min).
+# About 1.5 hours on 2 idle cores (collection 45 min, the grounder 30 min, the MGN 5 min).
 # Then: benchmarks/shifted_camera.sh and benchmarks/shift_table.py for the tables of docs/results.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OGRG=${OGRG:-.venv/bin/ogrg}
 export HF_HUB_OFFLINE=1
-STEPS=${STEPS:-4000}
+STEPS=${STEPS:-3000}
 
 # Data: 3000 randomized scenes (seed 20), the first 1500 scenes of the shipped grounder's `train-spatial`
 # (seed 2) and the MGN's grasp scenes (seed 3; as re-collected after the start_case fix).
