@@ -197,8 +197,12 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
             recorder.log_grasp(grasp, T_base_tool)
         limits = limits_for(rig.arm.model)
         with phases("plan"):
+            ws = rig.config.workspace
             plan = plan_pick(T_base_tool, rig.arm.joint_state().q, services.kinematics, limits,
-                             rig.config.workspace, rig.config.speed_scale, np.asarray(rig.config.home_q))
+                             ws, rig.config.speed_scale, np.asarray(rig.config.home_q),
+                             None if rig.config.place_q is None else np.asarray(rig.config.place_q),
+                             collision=services.kinematics.collision_checker(ws.table_z, rig.config.obstacles,
+                                                                             ws.clearance))
         if isinstance(plan, PlanFailure):
             return _finish(services, outcome, phases, "failed", f"no safe plan: {plan.reason}")
         if recorder is not None:

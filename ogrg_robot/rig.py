@@ -18,6 +18,7 @@ import numpy as np
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import Arm, Camera, CameraIntrinsics, Gripper
+from ogrg_robot.motion.geometry import Obstacle, Tool
 from ogrg_robot.perception import SceneTruth
 from ogrg_robot.registry import DriverConfig, load_driver, parse_config
 
@@ -35,13 +36,15 @@ class CalibrationWarning(UserWarning):
 class Workspace:
     """An axis-aligned box in the base frame that no planned tool pose may leave.
 
-    ``table_z`` is the table surface; the fingertips must stay ``floor_margin`` above it.
+    ``table_z`` is the table surface; the fingertips must stay ``floor_margin`` above it, and the
+    arm's links, the tool's body and the held object ``clearance`` away from it and from obstacles.
     """
 
     lo: tuple[float, float, float] = (0.25, -0.35, 0.0)
     hi: tuple[float, float, float] = (0.80, 0.35, 0.70)
     table_z: float = 0.0
     floor_margin: float = 0.005
+    clearance: float = 0.01
 
     def contains(self, p_base: np.ndarray) -> bool:
         p = np.asarray(p_base, dtype=float)
@@ -106,6 +109,9 @@ class RigConfig:
     home_q: tuple[float, ...] = PANDA_HOME_Q
     calibration_max_age_days: float = 30.0
     calibration_board: CalibrationBoard = field(default_factory=CalibrationBoard)
+    tool: Tool | None = None  # the gripper on the flange; None: the URDF's Franka Hand
+    obstacles: tuple[Obstacle, ...] = ()  # what the arm must not touch besides the table (a camera stand)
+    place_q: tuple[float, ...] | None = None  # where the gripper opens without asking (low over the table); None: hand over
     # A whole-rig driver's own sections of the file (e.g. the simulator's [camera]), parsed by its classes.
     driver_sections: dict[str, Any] = field(default_factory=dict)
     source: Path | None = None  # the file it was read from
@@ -162,6 +168,7 @@ class _SafetySection:
     workspace_max: tuple[float, float, float] = Workspace.hi
     table_z: float = 0.0
     speed_scale: float = 0.1
+    clearance: float = Workspace.clearance  # m between the arm and the table or an obstacle
 
 
 @dataclass(frozen=True)
@@ -178,6 +185,9 @@ class _RigFile:
     camera: dict[str, Any] | None = None
     safety: dict[str, Any] = field(default_factory=dict)
     calibration_board: dict[str, Any] = field(default_factory=dict)
+    tool: dict[str, Any] | None = None
+    obstacles: tuple[dict[str, Any], ...] = ()
+    place_q: tuple[float, ...] | None = None
 
 
 def load_config(path: str | Path) -> RigConfig:
@@ -217,14 +227,24 @@ def load_config(path: str | Path) -> RigConfig:
         gripper=devices["gripper"],
         camera=devices["camera"],
         calibration=None if top.calibration is None else (path.parent / top.calibration).resolve(),
-        workspace=Workspace(lo=safety.workspace_min, hi=safety.workspace_max, table_z=safety.table_z),
+        workspace=Workspace(lo=safety.workspace_min, hi=safety.workspace_max, table_z=safety.table_z,
+                            clearance=safety.clearance),
         speed_scale=safety.speed_scale,
         home_q=top.home_q,
         calibration_max_age_days=top.calibration_max_age_days,
         calibration_board=parse_config(CalibrationBoard, top.calibration_board, f"{where}: [calibration_board]"),
+        tool=None if top.tool is None else parse_config(Tool, top.tool, f"{where}: [tool]"),
+        obstacles=tuple(parse_config(Obstacle, o, f"{where}: [[obstacles]] {i + 1}") for i, o in enumerate(top.obstacles)),
+        place_q=_place_q(top.place_q, where),
         driver_sections=driver_sections,
         source=path,
     )
+
+
+def _place_q(place_q: tuple[float, ...] | None, where: str) -> tuple[float, ...] | None:
+    if place_q is not None and len(place_q) != 7:
+        raise OgrgError(f"{where}: place_q needs 7 joint angles (rad), got {len(place_q)}")
+    return place_q
 
 
 def _device(kind: str, section: dict[str, Any], where: str, speed_scale: float) -> DeviceSpec:

@@ -150,3 +150,44 @@ def test_every_rig_file_in_the_repository_loads_and_a_simulated_one_sees_the_wor
         camera = camera or SimCameraConfig()
         assert isinstance(camera, SimCameraConfig)
         assert sees_workspace(camera.intrinsics(), camera.pose()), path.name
+
+
+def test_the_tool_obstacles_and_place_pose_are_read_with_the_rig_file(tmp_path):
+    text = "place_q = [0.3, 0.2, 0.0, -2.2, 0.0, 2.4, 0.785]\n" + RIG + """
+[tool]
+flange_to_tcp_xyz = [0.0, 0.0, 0.19]
+finger_length = 0.09
+mass = 1.2
+[[obstacles]]
+name = "camera_stand"
+shape = "cylinder"
+position = [0.3, 0.55, 0.6]
+radius = 0.03
+length = 1.2
+[[obstacles]]
+name = "wall"
+shape = "box"
+position = [0.0, -0.7, 0.5]
+size = [2.0, 0.05, 1.0]
+"""
+    config = load_config(rig_file(tmp_path, text.replace("[safety]\n", "[safety]\nclearance = 0.02\n")))
+    assert config.tool is not None and config.tool.flange_to_tcp_xyz == (0.0, 0.0, 0.19)
+    assert config.tool.mass == 1.2 and config.tool.opening == 0.08  # unset keys keep the Franka Hand's
+    assert [o.name for o in config.obstacles] == ["camera_stand", "wall"]
+    assert config.obstacles[1].size == (2.0, 0.05, 1.0)
+    assert config.place_q == (0.3, 0.2, 0.0, -2.2, 0.0, 2.4, 0.785)
+    assert config.workspace.clearance == 0.02
+    assert load_config(rig_file(tmp_path)).tool is None  # no [tool]: the URDF's Franka Hand
+
+
+@pytest.mark.parametrize("section, message", [
+    ("[tool]\nlength = 0.2\n", "[tool] has unknown key 'length'"),
+    ("[tool]\nfinger_length = 0.5\n", "finger_length 0.5 m is longer than the tool reaches"),
+    ('[[obstacles]]\nname = "stand"\nshape = "cylinder"\nposition = [0.3, 0.5, 0.5]\nradius = 0.03\n',
+     "a cylinder needs radius and length"),
+    ('[[obstacles]]\nname = "stand"\nshape = "cone"\nposition = [0.3, 0.5, 0.5]\n', "shape must be"),
+])
+def test_a_bad_tool_or_obstacle_is_refused_by_name(tmp_path, section, message):
+    with pytest.raises(OgrgError) as exc:
+        load_config(rig_file(tmp_path, RIG + section))
+    assert message in str(exc.value)

@@ -148,7 +148,7 @@ def trial_services(rig: Rig, choice: Choice, request: TrialRequest, ledger: Ledg
     from ogrg_robot.motion.kinematics import ArmKinematics
     from ogrg_robot.record import TrialRecorder
 
-    kinematics = ArmKinematics()
+    kinematics = ArmKinematics.for_rig(rig.config.tool, rig.is_real)  # a real rig plans with its own [tool]
     recordings = paths.recordings_dir(data_root)
 
     def recorder_factory(trial_id: str, metadata: dict) -> TrialRecorder:

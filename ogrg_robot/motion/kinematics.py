@@ -8,16 +8,24 @@ hand's ``panda_grasptarget`` frame, the point between the fingertips,
 
 ``ogrg_robot.grasp.pose.top_down_pose`` builds grasp poses with exactly this convention
 (z down, y the closing direction), so a grasp pose can go to ``ik`` as it is.
+
+A rig's ``[tool]`` (``ogrg_robot.motion.geometry.Tool``) replaces that frame by its own tool point,
+added to the model on the flange (``panda_link8``): a longer gripper plans with its real fingertips.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ogrg_robot.motion.geometry import Obstacle, Tool
 from ogrg_robot.motion.limits import ArmLimits
+
+if TYPE_CHECKING:
+    from ogrg_robot.motion.collision import CollisionChecker
 
 # Success tolerances of ``ArmKinematics.ik``.
 IK_POSITION_TOL = 1e-3  # m
@@ -53,8 +61,13 @@ class ArmKinematics:
     """Kinematics of a 7-DoF arm's tool frame; the hand's finger joints are held fixed.
 
     ``finger_opening`` is each finger's travel (0 closed, 0.04 fully open on the Panda hand);
-    it does not move the tool frame, only the finger frames.
+    it does not move the tool frame, only the finger frames. ``tool``: a rig's own gripper, whose
+    tool point becomes the tool frame (named ``tool_tcp``) and whose fingertips the safety checks
+    use; None keeps the URDF's Franka Hand (``tool_frame``).
     """
+
+    FLANGE_FRAME = "panda_link8"
+    TOOL_TCP_FRAME = "tool_tcp"
 
     def __init__(
         self,
@@ -62,6 +75,7 @@ class ArmKinematics:
         tool_frame: str = "panda_grasptarget",
         finger_opening: float = 0.04,
         fingertip_beyond_tool: float = FINGERTIP_BEYOND_TOOL,
+        tool: Tool | None = None,
     ) -> None:
         import pinocchio as pin
 
@@ -73,6 +87,14 @@ class ArmKinematics:
         self.data = self.model.createData()
         if self.model.nq < 7:
             raise ValueError(f"{self.urdf} has {self.model.nq} joints; an arm needs 7")
+        self.tool = tool
+        self._checkers: dict[tuple, CollisionChecker] = {}
+        self.finger_travel = 0.04  # each fingertip's distance from the tool axis, open (the Franka Hand's)
+        if tool is not None:
+            tool_frame = self._add_tool_frame(tool)
+            fingertip_beyond_tool = tool.fingertip_beyond_tcp
+            self.finger_travel = tool.finger_travel
+            self.data = self.model.createData()
         if not self.model.existFrame(tool_frame):
             raise ValueError(f"{self.urdf} has no frame named '{tool_frame}'")
         self.tool_frame = tool_frame
@@ -84,6 +106,32 @@ class ArmKinematics:
             self.model.lowerPositionLimit[7:],
             self.model.upperPositionLimit[7:],
         )
+
+    def _add_tool_frame(self, tool: Tool) -> str:
+        pin = self._pin
+        if not self.model.existFrame(self.FLANGE_FRAME):
+            raise ValueError(f"{self.urdf} has no flange frame '{self.FLANGE_FRAME}' to mount the rig's [tool] on")
+        flange_id = self.model.getFrameId(self.FLANGE_FRAME)
+        flange = self.model.frames[flange_id]
+        T = tool.T_flange_tcp
+        placement = flange.placement * pin.SE3(T[:3, :3], T[:3, 3])
+        self.model.addFrame(pin.Frame(self.TOOL_TCP_FRAME, flange.parentJoint, flange_id, placement, pin.OP_FRAME))
+        return self.TOOL_TCP_FRAME
+
+    @classmethod
+    def for_rig(cls, tool: Tool | None, is_real: bool) -> "ArmKinematics":
+        """The kinematics a rig plans with: a real rig's ``[tool]``; a simulated arm always has the Franka Hand."""
+        return cls(tool=tool if is_real else None)
+
+    def collision_checker(self, table_z: float, obstacles: tuple[Obstacle, ...] = (),
+                          clearance: float = 0.01) -> CollisionChecker:
+        """This arm's and tool's collision model in a world; built once per world (it takes tens of ms)."""
+        from ogrg_robot.motion.collision import CollisionChecker
+
+        key = (float(table_z), tuple(obstacles), float(clearance))
+        if key not in self._checkers:
+            self._checkers[key] = CollisionChecker(self, table_z, tuple(obstacles), clearance)
+        return self._checkers[key]
 
     # ---- forward kinematics -------------------------------------------------------------
     def full_q(self, q7: np.ndarray) -> np.ndarray:
@@ -126,18 +174,21 @@ class ArmKinematics:
             out[i] = self._placement(q9, self.tool_frame_id).homogeneous
         return out
 
-    def fingertip_points(self, T_base_tool: np.ndarray, opening: float = 0.04) -> np.ndarray:
-        """The two fingertips (2, 3) in the base frame for a tool pose, fingers ``opening`` apart each.
+    def fingertip_points(self, T_base_tool: np.ndarray, opening: float | None = None) -> np.ndarray:
+        """The two fingertips (2, 3) in the base frame for a tool pose, each ``opening`` from the tool axis.
 
         Used to keep the fingertips above the table: they reach ``fingertip_beyond_tool``
-        past the tool point along tool z, and sit at +-``opening`` along tool y.
+        past the tool point along tool z, and sit at +-``opening`` along tool y (None: the
+        tool's open fingers, ``finger_travel``).
         """
+        opening = self.finger_travel if opening is None else opening
         T = np.asarray(T_base_tool, dtype=float)
         tip_centre = T[:3, 3] + self.fingertip_beyond_tool * T[:3, 2]
         return np.stack([tip_centre + opening * T[:3, 1], tip_centre - opening * T[:3, 1]])
 
-    def fingertip_points_many(self, T_base_tool: np.ndarray, opening: float = 0.04) -> np.ndarray:
+    def fingertip_points_many(self, T_base_tool: np.ndarray, opening: float | None = None) -> np.ndarray:
         """``fingertip_points`` for a stack of tool poses (N, 4, 4) -> (N, 2, 3)."""
+        opening = self.finger_travel if opening is None else opening
         T = np.asarray(T_base_tool, dtype=float)
         tip_centre = T[:, :3, 3] + self.fingertip_beyond_tool * T[:, :3, 2]
         side = opening * T[:, :3, 1]

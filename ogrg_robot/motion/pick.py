@@ -8,13 +8,16 @@ Safety checks, on both yaw candidates of the grasp (the gripper is symmetric):
 - every planned tool pose, and the tool point of every sample of every trajectory, lies in
   the rig's workspace box, with both fingertips ``floor_margin`` above the table;
 - IK goals lie within the joint limits shrunk by ``joint_margin``;
-- descend and lift stay within ``line_tolerance`` of the vertical line through the grasp.
+- descend and lift stay within ``line_tolerance`` of the vertical line through the grasp;
+- with a ``collision`` checker, the whole path of every move (every sample and the line between
+  them) keeps the arm, the tool and, from the grasp to the release, the held object clear of
+  each other, the table and the rig's obstacles.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, Union
+from typing import TYPE_CHECKING, Literal, Union
 
 import numpy as np
 
@@ -24,6 +27,9 @@ from ogrg_robot.motion.kinematics import IK_POSITION_TOL, IK_ROTATION_TOL, ArmKi
 from ogrg_robot.motion.limits import ArmLimits
 from ogrg_robot.motion.trajectory import concatenate, plan_joint_move
 from ogrg_robot.rig import Workspace
+
+if TYPE_CHECKING:
+    from ogrg_robot.motion.collision import CollisionChecker, HeldBox
 
 # Where the object is handed over when the rig names no hand-over configuration: in front
 # of the robot, well above the table, the tool pointing down as it did at the grasp.
@@ -101,6 +107,7 @@ def plan_pick(
     line_tolerance: float = 0.005,
     restarts: int = 8,
     dt: float = 0.004,
+    collision: CollisionChecker | None = None,
 ) -> PickPlan | PlanFailure:
     """Plan the whole pick for a tool pose ``T_base_grasp`` (4x4, base frame, see kinematics' axes).
 
@@ -111,6 +118,9 @@ def plan_pick(
     The gripper is symmetric, so the grasp and the grasp turned by pi about tool z are both
     tried; of those that plan, the one needing the smaller turn of the wrist (joint 7) from
     ``q_start`` is kept, ties going to the one nearer joint 7's mid-range.
+
+    ``collision``: whole-arm collision checking of every move (None: only the tool point and the
+    fingertips are checked, as in data generation).
     """
     T_base_grasp = np.asarray(T_base_grasp, dtype=float)
     q_start = np.asarray(q_start, dtype=float)
@@ -132,7 +142,7 @@ def plan_pick(
             return PlanFailure("handover_q is not 7 joint angles within the joint limits less the margin; fix it")
 
     planner = _PickPlanner(
-        kinematics, limits, safe, workspace, speed_scale, dt, restarts, line_tolerance, handover_position
+        kinematics, limits, safe, workspace, speed_scale, dt, restarts, line_tolerance, handover_position, collision
     )
     # The grasp itself first: a grasp outside the workspace fails the same way for both yaws.
     try:
@@ -173,7 +183,8 @@ def plan_pick(
 
 
 class _PickPlanner:
-    def __init__(self, kin, limits, safe, workspace, speed_scale, dt, restarts, line_tolerance, handover_position):
+    def __init__(self, kin, limits, safe, workspace, speed_scale, dt, restarts, line_tolerance, handover_position,
+                 collision: CollisionChecker | None = None):
         self.kin = kin
         self.limits = limits
         self.safe = safe
@@ -183,6 +194,7 @@ class _PickPlanner:
         self.restarts = restarts
         self.line_tolerance = line_tolerance
         self.handover_position = np.asarray(handover_position, dtype=float)
+        self.collision = collision
 
     # ---- checks -------------------------------------------------------------------------
     def check_pose(self, T: np.ndarray, what: str) -> None:
@@ -214,6 +226,21 @@ class _PickPlanner:
         self._check_points(poses[:, :3, 3], tips, what)
         return poses
 
+    def check_collisions(self, traj: JointTrajectory, what: str, held: HeldBox | None) -> None:
+        if self.collision is not None:
+            contact = self.collision.first_contact(traj, held)
+            if contact is not None:
+                raise _Infeasible(f"{what}: {contact.describe()} {traj.times[contact.sample]:.2f} s into the move; "
+                                  f"{contact.hint}")
+
+    def held_box(self, T_grasp: np.ndarray) -> HeldBox | None:
+        """The object between the fingers from the grasp to the release, for the collision check."""
+        if self.collision is None:
+            return None
+        from ogrg_robot.motion.collision import HeldBox
+
+        return HeldBox.from_grasp(T_grasp, self.ws.table_z, 2 * self.kin.finger_travel, self.ws.floor_margin)
+
     # ---- IK -----------------------------------------------------------------------------
     def wrist_seed(self, T: np.ndarray, home_q: np.ndarray) -> np.ndarray:
         """home_q with joint 7 turned so that the tool's yaw matches T's: IK then stays near home's posture."""
@@ -234,15 +261,16 @@ class _PickPlanner:
         return result.q
 
     # ---- moves --------------------------------------------------------------------------
-    def move(self, q_a: np.ndarray, q_b: np.ndarray, label: str) -> JointTrajectory:
+    def move(self, q_a: np.ndarray, q_b: np.ndarray, label: str, held: HeldBox | None = None) -> JointTrajectory:
         try:
             traj = plan_joint_move(q_a, q_b, self.limits, self.speed_scale, self.dt, label)
         except OgrgError as exc:
             raise _Infeasible(str(exc)) from None
         self.check_trajectory(traj, label)
+        self.check_collisions(traj, label, held)
         return traj
 
-    def vertical_move(self, q_a, q_b, T_a, T_b, label: str) -> JointTrajectory:
+    def vertical_move(self, q_a, q_b, T_a, T_b, label: str, held: HeldBox | None = None) -> JointTrajectory:
         """A move between two poses on one vertical line that keeps the tool near that line.
 
         One joint-space move first; if its tool path strays more than ``line_tolerance`` from
@@ -268,6 +296,7 @@ class _PickPlanner:
             poses = self.check_trajectory(traj, label)
             deviation = _distance_to_segment(poses[:, :3, 3], p_a, p_b).max()
             if deviation <= self.line_tolerance:
+                self.check_collisions(traj, label, held)  # only the path kept: the others are not executed
                 return traj
         raise _Infeasible(
             f"{label} strays {deviation * 100:.1f} cm from the vertical line even in 8 pieces "
@@ -293,15 +322,16 @@ class _PickPlanner:
         else:
             self.check_pose(self.kin.fk(handover_q), "hand-over pose")
         self.check_pose(self.kin.fk(home_q), "home pose")
+        held = self.held_box(T_grasp)
 
         steps: list[PlanStep] = [
             GripperCommand("open", "open"),
             Move(self.move(q_start, q_pre, "approach"), "approach"),
             Move(self.vertical_move(q_pre, q_grasp, T_pre, T_grasp, "descend"), "descend"),
             GripperCommand("close", "grasp"),
-            Move(self.vertical_move(q_grasp, q_lift, T_grasp, T_lift, "lift"), "lift"),
+            Move(self.vertical_move(q_grasp, q_lift, T_grasp, T_lift, "lift", held), "lift"),
             Verify("verify", lift_height=lift_height),
-            Move(self.move(q_lift, handover_q, "handover"), "handover"),
+            Move(self.move(q_lift, handover_q, "handover", held), "handover"),
             GripperCommand("open", "release"),
             Move(self.move(handover_q, home_q, "home"), "home"),
         ]
