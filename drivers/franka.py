@@ -357,10 +357,13 @@ class FrankyArm(Arm):
                 f"lost the connection to the arm at {self.host} while {doing} ({text}); the arm stops by itself — "
                 "check the network and the robot, then restart"
             )
-        if name == "ControlException":
+        if name in ("ControlException", "CommandException"):
+            # libfranka reports a pressed user stop and some reflexes (a joint or Cartesian limit, a collision
+            # during a command) as a CommandException, the rest of the reflexes as a ControlException.
             return DriverError(
-                f"the arm at {self.host} stopped with a reflex while {doing} ({text}); clear the cause, then "
-                "recover (arm.recover())"
+                f"the arm at {self.host} stopped while {doing}: a user stop or a reflex ({text}); release the user "
+                "stop or clear the cause (move the arm free by hand in guiding mode if it touched something), then "
+                f"recover: python -c \"import franky; franky.Robot('{self.host}').recover_from_errors()\" (or in Desk)"
             )
         return DriverError(f"the arm at {self.host} failed while {doing}: {_one_line(exc)}")
 

@@ -18,7 +18,7 @@ from ogrg_robot.canonical import CanonicalView
 from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.grasp.pose import grasp_pose_in_base
 from ogrg_robot.hardware import RGBDFrame
-from ogrg_robot.motion.execute import execute_plan
+from ogrg_robot.motion.execute import closed_gripper_warning, execute_plan
 from ogrg_robot.motion.limits import limits_for
 from ogrg_robot.motion.pick import PlanFailure, plan_pick
 from ogrg_robot.perception import GraspPredictor, Grounder, Grounding, PixelGrasp
@@ -93,6 +93,7 @@ class Services:
     ledger: TrialLedger | None = None
     recorder_factory: Callable[[str, dict], TrialRecorder] | None = None  # (trial_id, metadata) -> recorder
     confirm: Callable[[str], bool] | None = None  # asked once before the first motion of a real trial
+    await_handover: Callable[[str], None] | None = None  # real rigs: returns when the operator holds the object
     operator: str = ""
     checkpoint_hash: str = ""
     view: CanonicalView | None = None  # what the models see: the frame re-drawn from this camera (None: as taken)
@@ -210,12 +211,13 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
         if dry_run:
             return _finish(services, outcome, phases, "done", "dry run: planned, not executed")
         question = f"Move the robot to grasp at {np.round(T_base_tool[:3, 3], 3).tolist()} m?"
-        if rig.is_real and services.confirm is not None and not services.confirm(question):
-            return _finish(services, outcome, phases, "aborted", "operator declined the first motion")
+        refusal, before_release = _real_rig_consent(rig, services, question) if rig.is_real else (None, None)
+        if refusal is not None:
+            return _finish(services, outcome, phases, "aborted", refusal)
         with phases("execute"):
             truth = rig.truth
             lifted = execute_plan(plan, rig.arm, rig.gripper, lifted=truth.lifted if truth is not None else None,
-                                  stop_at_verify=until_verify, recorder=recorder)
+                                  stop_at_verify=until_verify, recorder=recorder, before_release=before_release)
         if rig.truth is not None and expected is not None:
             outcome.grasp_success = expected in lifted
         return _finish(services, outcome, phases, "done", None)
@@ -236,6 +238,27 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
             recorder.log_verdict({"status": outcome.status, "grounding_correct": outcome.grounding_correct,
                                   "grasp_success": outcome.grasp_success, "failure_reason": outcome.failure_reason})
             recorder.close()
+
+
+def _real_rig_consent(rig: Rig, services: Services,
+                      question: str) -> tuple[str | None, Callable[[], None] | None]:
+    """Before a real rig moves: (why not, or None; what to wait for before the hand-over opens the gripper).
+
+    The gripper never opens by surprise: one that reads closed is opened only when the operator confirms, and at
+    the hand-over it opens when the operator is ready, unless the rig's place_q sets the object down."""
+    before_release: Callable[[], None] | None = None
+    if rig.config.place_q is None:
+        wait = services.await_handover
+        if wait is None:
+            return ("no one to hand the object to: run on a terminal (the hand-over waits for Enter), or set place_q "
+                    "in the rig file to put it down"), None
+        before_release = lambda: wait("Take hold of the object, then press Enter to open the gripper")  # noqa: E731
+    if services.confirm is not None and not services.confirm(question):
+        return "operator declined the first motion", None
+    warning = closed_gripper_warning(rig.gripper)
+    if warning is not None and (services.confirm is None or not services.confirm(f"{warning}: open it now?")):
+        return f"{warning}; it was not opened (empty it by hand, or confirm opening it)", None
+    return None, before_release
 
 
 def _predict_grasp(services: Services, frame: RGBDFrame, grounding: Grounding) -> PixelGrasp | None:

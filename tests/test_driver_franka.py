@@ -314,3 +314,31 @@ def test_franka_hand_opens_closes_and_tells_empty_from_holding(sim):
         assert hand.width() < 0.005
         assert hand.holding() is False
         hand.open()
+
+
+@pytest.mark.parametrize("message", [
+    "libfranka: Move command aborted: User stopped robot!",
+    "libfranka: Move command aborted: motion aborted by reflex! [\"cartesian_reflex\"]",
+])
+def test_a_command_exception_is_reported_as_a_user_stop_or_reflex_with_the_recovery(message):
+    """libfranka raises a CommandException for a pressed user stop and some reflexes; the arm stops on its own."""
+    import franky
+
+    class Stopped:
+        def move(self, motion, asynchronous=False):
+            raise franky.CommandException(message)
+
+        @property
+        def current_joint_state(self):
+            return franky.JointState([0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.0])
+
+    arm = FrankyArm(host="127.0.0.1", model="fr3", realtime=False)
+    arm._robot = Stopped()
+    arm._executed_limits = lambda: (FR3.dq_max, FR3.ddq_max, FR3.dddq_max)
+    q0 = np.array([0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.0])
+    with pytest.raises(DriverError) as exc:
+        arm.follow(plan_joint_move(q0, q0 + 0.05, FR3, speed_scale=0.1, label="approach"))
+    text = str(exc.value)
+    assert "stopped while following 'approach': a user stop or a reflex" in text
+    assert message in text
+    assert "franky.Robot('127.0.0.1').recover_from_errors()" in text

@@ -73,12 +73,17 @@ def recorded(tmp_path_factory):
 
 
 
-def _rig_file(folder: Path, recorded: dict, arm_host: str, modbus_port: int) -> Path:
+# Where the object is put down, 20 cm over the table in front: the gripper opens there without asking.
+PLACE_Q = [0.0, 0.1, 0.0, -2.3, 0.0, 2.4, 0.785]
+
+
+def _rig_file(folder: Path, recorded: dict, arm_host: str, modbus_port: int, place: bool = True) -> Path:
     path = folder / "rig.toml"
     path.write_text("\n".join([
         f'name = "{RIG_NAME}"',
         f'calibration = "{recorded["calibration"]}"',
         f"home_q = {list(PANDA_HOME_Q)}",
+        *([f"place_q = {PLACE_Q}"] if place else []),
         "[arm]", 'driver = "franky"', f'host = "{arm_host}"', 'model = "fr3"', 'realtime = "ignore"',
         "speed_scale = 0.8",
         "[gripper]", 'driver = "dhas-modbus"', 'host = "127.0.0.1"', f"port = {modbus_port}", f"coil = {VALVE_COIL}",
@@ -90,12 +95,12 @@ def _rig_file(folder: Path, recorded: dict, arm_host: str, modbus_port: int) -> 
     return path
 
 
-def _trial_runner(folder: Path, recorded: dict, arm_host: str, modbus: ModbusServer, monkeypatch):
+def _trial_runner(folder: Path, recorded: dict, arm_host: str, modbus: ModbusServer, monkeypatch, place: bool = True):
     from ogrg_robot import services
     from ogrg_robot.cli import app
 
     monkeypatch.setattr(services, "make_grounder", lambda *args, **kwargs: RecordedGrounder(recorded["rgb"], recorded["mask"]))
-    rig_file = _rig_file(folder, recorded, arm_host, modbus.port)
+    rig_file = _rig_file(folder, recorded, arm_host, modbus.port, place)
     data_dir = folder / "data"
 
     def run(*extra: str):
@@ -208,3 +213,48 @@ def test_arm_controller_gone_mid_pick_aborts_the_trial_and_keeps_the_grip(tmp_pa
     assert row["status"] == "aborted"
     assert row["failure_reason"].startswith("driver error: lost the connection to the arm")
     assert modbus.coil_writes[-1] == (VALVE_COIL, True)  # still closed: opening would drop the object
+
+
+@pytest.mark.slow
+def test_a_gripper_that_reads_closed_is_not_opened_unless_confirmed(trial, modbus, monkeypatch):
+    run, arm, data_dir, _ = trial
+    modbus.set_coil(VALVE_COIL, True)  # a trial before was aborted while holding: the valve is still energised
+    arm.connect()
+    q_before = arm.joint_state().q
+    arm.disconnect()
+
+    result = run("--yes")  # no one confirms: the trial must not start by opening it
+    assert result.exit_code == 1, result.output
+    assert "reads closed and may hold something" in result.output and "it was not opened" in result.output
+    assert modbus.coil_writes == []
+    arm.connect()
+    assert np.abs(arm.joint_state().q - q_before).max() < 2e-3
+    arm.disconnect()
+
+    from ogrg_robot.cli import trial as trial_command
+
+    asked: list[str] = []
+    monkeypatch.setattr(trial_command, "confirm_motion", lambda question: asked.append(question) or True)
+    result = run("--grounded", "yes", "--grasped", "yes")  # confirmed: the gripper opens, then the pick runs
+    assert result.exit_code == 0, result.output
+    assert any("reads closed" in q for q in asked)
+    assert modbus.coil_writes[0] == (VALVE_COIL, False)
+
+
+@pytest.mark.slow
+def test_the_hand_over_waits_for_the_operator_before_opening(tmp_path, recorded, sim, modbus, monkeypatch):
+    from ogrg_robot.cli import trial as trial_command
+
+    run, data_dir, _ = _trial_runner(tmp_path, recorded, sim.host, modbus, monkeypatch, place=False)
+    result = run("--yes")  # no terminal, no place_q: nobody could be asked, so nothing moves
+    assert result.exit_code == 1, result.output
+    assert "no one to hand the object to" in result.output
+    assert modbus.coil_writes == []
+
+    valve_at_the_wait: list[bool] = []
+    monkeypatch.setattr(trial_command, "handover_wait",
+                        lambda: lambda message: valve_at_the_wait.append(modbus.coil(VALVE_COIL)))
+    result = run("--yes", "--grounded", "yes", "--grasped", "yes")
+    assert result.exit_code == 0, result.output
+    assert valve_at_the_wait == [True]  # asked once, still holding
+    assert modbus.coil_writes[-1] == (VALVE_COIL, False)  # opened after the operator's Enter

@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Callable
 
 import typer
 
@@ -92,7 +92,9 @@ def trial(
     input_view: InputView = INPUT_VIEW,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Perceive, ground, plan and record; do not move.")] = False,
     yes: Annotated[bool, typer.Option(
-        "--yes", "-y", help="Real rigs: skip the confirmation before the first motion.")] = False,
+        "--yes", "-y", help="Real rigs: skip the confirmation before the first motion (a gripper that reads "
+                            "closed is still not opened, and the hand-over still waits for Enter unless the "
+                            "rig file sets place_q).")] = False,
     no_input: Annotated[bool, typer.Option(
         "--no-input", help="Never ask which object where several match the instruction: refuse instead.")] = False,
     view: Annotated[bool, typer.Option("--view", help="Also stream to a live rerun viewer.")] = False,
@@ -155,10 +157,18 @@ def trial_services(rig: Rig, choice: Choice, request: TrialRequest, ledger: Ledg
         return TrialRecorder(recordings / f"{trial_id}.rrd", trial_id, metadata, urdf_path=panda_urdf_path(),
                              fk=kinematics.fk, spawn_viewer=request.view)
 
-    return svc.build_services(rig, choice, checkpoint=request.checkpoint, mgn_checkpoint=request.mgn_checkpoint,
-                              inference=request.inference, kinematics=kinematics, ledger=ledger,
-                              recorder_factory=recorder_factory,
-                              confirm=None if request.assume_yes else confirm_motion, operator=request.operator)
+    services = svc.build_services(rig, choice, checkpoint=request.checkpoint, mgn_checkpoint=request.mgn_checkpoint,
+                                  inference=request.inference, kinematics=kinematics, ledger=ledger,
+                                  recorder_factory=recorder_factory,
+                                  confirm=None if request.assume_yes else confirm_motion, operator=request.operator)
+    # --yes never opens a closed gripper nor skips the hand-over's wait: that needs someone at the terminal.
+    services.await_handover = handover_wait()
+    return services
+
+
+def handover_wait() -> Callable[[str], None] | None:
+    """How a real trial waits at the hand-over: for Enter on a terminal; without one it cannot (None)."""
+    return wait_for_enter if sys.stdin.isatty() else None
 
 
 def confirm_motion(question: str) -> bool:
@@ -166,6 +176,10 @@ def confirm_motion(question: str) -> bool:
         raise OgrgError("a real trial needs a confirmation before the first motion and there is no terminal: "
                         "pass --yes if someone is watching the robot with the stop button in hand")
     return typer.confirm(question, default=False)
+
+
+def wait_for_enter(message: str) -> None:
+    typer.prompt(message, default="", show_default=False, prompt_suffix=" ")
 
 
 def label_real_trial(ledger: Ledger, trial_id: str, grounded: bool | None, grasped: bool | None) -> None:

@@ -27,6 +27,7 @@ def execute_plan(
     stop_at_verify: bool = False,
     teleport_approach: Callable[[np.ndarray], None] | None = None,
     recorder: TrialRecorder | None = None,
+    before_release: Callable[[], None] | None = None,
 ) -> list[int]:
     """Run ``plan`` on ``arm`` and ``gripper``; returns what ``lifted()`` gave at the Verify step.
 
@@ -35,6 +36,8 @@ def execute_plan(
     Verify (no hand-over). ``teleport_approach(q)`` replaces following the "approach" move: it
     puts the arm at the move's last configuration ``q`` (simulated data generation).
     ``recorder`` logs the measured joint states of each move and each gripper command.
+    ``before_release()`` is called before the gripper opens at the hand-over ("release"): it
+    returns when the operator has taken hold of the object.
     """
     seen: list[int] = []
     for step in plan.steps:
@@ -46,6 +49,8 @@ def execute_plan(
             if recorder is not None:
                 recorder.log_joint_states(result.states, step.label)
         elif isinstance(step, GripperCommand):
+            if step.label == "release" and before_release is not None:
+                before_release()
             if step.action == "close":
                 gripper.close()
             else:
@@ -60,3 +65,13 @@ def execute_plan(
         else:
             raise TypeError(f"unknown pick plan step {step!r}: expected Move, GripperCommand or Verify")
     return seen
+
+
+def closed_gripper_warning(gripper: Gripper) -> str | None:
+    """What makes opening the gripper before a trial a risk: it reads closed, or says it holds something."""
+    holding = gripper.holding()
+    if holding:
+        return f"the gripper ({gripper.describe()}) reports holding something"
+    if gripper.is_closed:
+        return f"the gripper ({gripper.describe()}) reads closed and may hold something"
+    return None
