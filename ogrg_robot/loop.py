@@ -22,6 +22,7 @@ from ogrg_robot.motion.execute import closed_gripper_warning, execute_plan
 from ogrg_robot.motion.limits import limits_for
 from ogrg_robot.motion.pick import PlanFailure, plan_pick
 from ogrg_robot.perception import GraspPredictor, Grounder, Grounding, PixelGrasp
+from ogrg_robot.record_sources import rig_clock, scene_objects
 from ogrg_robot.rig import Rig
 
 if TYPE_CHECKING:
@@ -107,6 +108,8 @@ class _Phases:
     @contextmanager
     def __call__(self, name: str) -> Iterator[None]:
         start = time.perf_counter()
+        if self._recorder is not None:
+            self._recorder.log_phase_start(name)
         try:
             yield
         finally:
@@ -163,6 +166,8 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
     }
     trial_id = _start_row(services, rig, metadata, scene_id, instruction_kind)
     recorder = services.recorder_factory(trial_id, metadata) if services.recorder_factory else None
+    if recorder is not None:  # one clock for the whole recording: the rig's (simulated time in simulation)
+        recorder.attach(rig_clock(rig), scene_objects(rig))
     phases = _Phases(recorder)
     outcome = TrialOutcome(trial_id=trial_id, status="running",
                            recording_path=str(recorder.path) if recorder is not None else None)

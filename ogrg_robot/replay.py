@@ -89,6 +89,18 @@ class RecordingFile:
         rows.sort(key=lambda row: -np.inf if row[0] is None else row[0])
         return rows
 
+    def components(self, entity: str) -> set[str]:
+        """The ``Archetype:field`` columns logged on ``entity``."""
+        return {name for _, batch in self._batches.get(_abs(entity), []) for name in batch.schema.names if ":" in name}
+
+    def timeline(self, entity: str) -> list[float]:
+        """The entity's times on the trial timeline (s) in the order they were written, static rows left out."""
+        import pyarrow as pa
+
+        return [t for is_static, batch in self._batches.get(_abs(entity), [])
+                if not is_static and R.TIMELINE in batch.schema.names
+                for t in (batch.column(R.TIMELINE).cast(pa.int64()).to_numpy(zero_copy_only=False) / 1e9).tolist()]
+
     def first(self, entity: str, component: str) -> tuple[float | None, Any] | None:
         rows = self.column(entity, component)
         return rows[0] if rows else None
@@ -446,3 +458,72 @@ def run_replay_command(
         open_viewer(path)
         echo(f"opened {path} in the rerun viewer")
     return 0
+
+
+# -- the stored layout ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LayoutView:
+    """One view of a stored layout: its kind (``TextDocument``, ``Spatial3D``, ...), name, origin and query."""
+
+    kind: str
+    name: str
+    origin: str
+    query: tuple[str, ...]
+
+    def includes(self, entity: str) -> bool:
+        """Whether the view's query takes in ``entity`` (an exclusion wins over an inclusion)."""
+        included = False
+        for rule in self.query:
+            for line in rule.splitlines():
+                line = line.strip()
+                if not line:
+                    continue
+                sign, _, path = line.partition(" ") if line[0] in "+-" else ("+", " ", line)
+                if _matches(path.replace("$origin", self.origin.rstrip("/") or ""), entity):
+                    if sign == "-":
+                        return False
+                    included = True
+        return included
+
+
+def _matches(pattern: str, entity: str) -> bool:
+    pattern, entity = _abs(pattern.strip()), _abs(entity)
+    if pattern.endswith("/**"):
+        root = pattern[: -len("/**")] or "/"
+        return entity == root or entity.startswith(root.rstrip("/") + "/")
+    return entity == pattern
+
+
+def stored_layouts(path: str | Path) -> list[list[LayoutView]]:
+    """The views of each layout (blueprint) stored in a recording, in the order they were written (the last is
+    the default)."""
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = RrdReader(Path(path))
+        layouts: list[tuple[float, list[LayoutView]]] = []
+        for store in reader.blueprints():
+            fields: dict[str, dict[str, Any]] = {}
+            written = np.inf  # the store's first log time: the reader lists stores by id, not in order
+            for chunk in reader.stream(store=store):
+                batch = chunk.to_record_batch()
+                entity = chunk.entity_path
+                if "log_time" in batch.schema.names and len(batch):
+                    written = min(written, float(batch.column("log_time").cast(pa.int64()).to_numpy().min()))
+                for name in batch.schema.names:
+                    if name.startswith(("ViewBlueprint:", "ViewContents:")):
+                        values = [v for v in batch.column(name).to_pylist() if v]
+                        if values:
+                            view = entity.removesuffix("/ViewContents")
+                            fields.setdefault(view, {})[name] = values[-1]
+            layouts.append((written, [
+                LayoutView(kind=f["ViewBlueprint:class_identifier"][0], name=(f.get("ViewBlueprint:display_name") or [""])[0],
+                           origin=(f.get("ViewBlueprint:space_origin") or ["/"])[0],
+                           query=tuple(f.get("ViewContents:query") or ["$origin/**"]))
+                for f in fields.values() if "ViewBlueprint:class_identifier" in f
+            ]))
+    return [views for _, views in sorted(layouts, key=lambda layout: layout[0])]
