@@ -687,7 +687,8 @@ class TrialRecorder:
             return
         self._closed = True
         try:
-            self.rec.send_blueprint(layout.layout(self._logged), make_active=False, make_default=True)
+            # Active too: a viewer that took the first layout as active would otherwise keep it.
+            self.rec.send_blueprint(layout.layout(self._logged), make_active=True, make_default=True)
             self.rec.flush()
         finally:
             self.rec.disconnect()
