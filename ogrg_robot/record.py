@@ -278,6 +278,7 @@ class TrialRecorder:
         self._offset = self._clock()  # trial time = clock() - offset
         self._latest = 0.0  # the latest time logged: "now" never goes back before it
         self._motion_cursor = 0.0  # end of the last logged motion or gripper command
+        self._phase_start = 0.0  # when the latest phase of the loop began
         self._plan_cursor = 0.0
         self._n_plans = 0
         self._n_executed = 0
@@ -620,7 +621,7 @@ class TrialRecorder:
         """
         import rerun as rr
 
-        start = self._motion_cursor
+        start = max(self._motion_cursor, self._phase_start)  # the command followed the last motion or phase start
         t = self._at(None if t is None else float(t) - self._offset)
         closed = action.lower().startswith("clos")
         self.rec.set_time(TIMELINE, duration=min(start, t))
@@ -646,6 +647,7 @@ class TrialRecorder:
         import rerun as rr
 
         t = self._at()
+        self._phase_start = t
         self.rec.log(PHASE_STATE, rr.StateChange(state=name))
         if name not in self.story.phases:
             self.story.phases[name] = PhaseTime(started_s=t)

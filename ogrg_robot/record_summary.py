@@ -59,7 +59,7 @@ class TrialStory:
             kind = f" ({self.instruction_kind})" if self.instruction_kind else ""
             lines.append(f"- **Instruction:** \"{self.instruction}\"{kind}")
         if self.grounded is not None or self.mask_pixels is not None:
-            what = self.grounded or "an unlabelled region"
+            what = self.grounded or "a region with no name (only a simulated rig knows the objects)"
             conf = f", confidence {self.confidence:.2f}" if self.confidence is not None else ""
             lines.append(f"- **Grounded:** {what}{conf}, {self.mask_pixels or 0} pixels")
         if self.grasp is not None:

@@ -101,6 +101,11 @@ class RecordingFile:
                 if not is_static and R.TIMELINE in batch.schema.names
                 for t in (batch.column(R.TIMELINE).cast(pa.int64()).to_numpy(zero_copy_only=False) / 1e9).tolist()]
 
+    def first_written(self, entity: str, component: str) -> list[Any]:
+        """The values of ``Archetype:field`` in the order they were written (``column`` sorts them by time)."""
+        return [batch.column(component)[i] for _, batch in self._batches.get(_abs(entity), [])
+                if component in batch.schema.names for i in range(len(batch)) if batch.column(component)[i].is_valid]
+
     def first(self, entity: str, component: str) -> tuple[float | None, Any] | None:
         rows = self.column(entity, component)
         return rows[0] if rows else None
@@ -208,7 +213,11 @@ def summarize(path: str | Path) -> ReplaySummary:
         if entity.startswith(prefix):
             for t, value in recording.column(entity, "Scalars:scalars"):
                 phases.append((t or 0.0, entity[len(prefix):], float(value.as_py()[0])))
-    phases.sort()
+    # The order they ran in: the phase log's lines, in the order written (phases that take no simulated time
+    # share one time stamp, so times alone cannot order them).
+    ran = [str(v.as_py()[0]).rpartition(": ")[0] for v in recording.first_written(R.PHASES, "TextLog:text")]
+    rank = {name: i for i, name in reversed(list(enumerate(ran)))}
+    phases.sort(key=lambda row: (row[0], rank.get(row[1], len(rank))))
     totals: dict[str, float] = {}
     for _, name, duration in phases:
         totals[name] = totals.get(name, 0.0) + duration

@@ -236,7 +236,11 @@ def test_with_the_rigs_clock_motions_and_gripper_land_where_they_happened(tmp_pa
     path = tmp_path / "g.rrd"
     with R.TrialRecorder(path, "trial-g", {}) as rec:
         rec.attach(clock)
-        clock.t += 1.0
+        clock.t += 0.5
+        rec.log_phase_start("execute")
+        clock.t += 0.2
+        rec.log_gripper("open")  # given when the phase began, done 0.2 s later
+        clock.t += 0.3
         plan = trajectory("descend", Q_HOME, Q_HOME + 0.1)
         states = [JointState(q, np.zeros(7), clock.t + t) for t, q in zip(plan.times, plan.q)]
         clock.t = states[-1].timestamp + 0.5  # the gripper's settle time after the motion
@@ -245,10 +249,10 @@ def test_with_the_rigs_clock_motions_and_gripper_land_where_they_happened(tmp_pa
     recording = RecordingFile(path)
     joint_times = recording.timeline(R.joint_entity(R.MEASURED_JOINTS, 0))
     assert joint_times[0] == pytest.approx(1.0) and joint_times[-1] == pytest.approx(2.5)
-    (closed,) = recording.column(R.GRIPPER_CLOSED, "Scalars:scalars")
-    assert closed[0] == pytest.approx(3.0) and closed[1].as_py() == [1.0]
+    gripper = [(t, v.as_py()) for t, v in recording.column(R.GRIPPER_CLOSED, "Scalars:scalars")]
+    assert gripper == [(pytest.approx(0.7), [0.0]), (pytest.approx(2.5), [0.0]), (pytest.approx(3.0), [1.0])]
     steps = [(t, v.as_py()) for t, v in recording.column(R.STEP_STATE, "StateChange:state")]
-    assert steps == [(pytest.approx(1.0), ["descend"]), (pytest.approx(2.5), ["close"])]
+    assert steps == [(pytest.approx(0.5), ["open"]), (pytest.approx(1.0), ["descend"]), (pytest.approx(2.5), ["close"])]
 
 
 def test_a_clock_that_fails_mid_trial_keeps_the_timeline_going(tmp_path):

@@ -277,3 +277,16 @@ def test_a_rerun_without_a_grasp_predictor_takes_the_grasp_from_the_rgs_maps(tmp
     (row,) = replay.compare_with([path], MapsGrounder(), None)
     assert row["predictor"] == "rgs-maps" and not row["target_changed"]
     assert row["grasp_distance_px"] < 1.5 and row["grasp_angle_change_deg"] == pytest.approx(30.0, abs=1e-3)
+
+
+def test_phases_that_take_no_trial_time_are_summarised_in_the_order_they_ran(tmp_path):
+    """In simulation the world stands still while the models run: every phase ends at one time stamp."""
+    path = tmp_path / "still.rrd"
+    with R.TrialRecorder(path, "still", {"rig": "sim"}) as rec:
+        rec.attach(lambda: 5.0)
+        for name, took in (("perceive", 0.03), ("ground", 0.4), ("grasp", 0.02), ("plan", 0.05)):
+            rec.log_phase_start(name)
+            rec.log_phase(name, took)
+    summary = replay.summarize(path)
+    assert list(summary.phases) == ["perceive", "ground", "grasp", "plan"]
+    assert summary.phases["ground"] == pytest.approx(0.4)
