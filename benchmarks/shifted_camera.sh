@@ -48,6 +48,7 @@ ROWS=(  # name | eval arguments
   "domain-shifted|--domain shifted"
 )
 ONLY=${ONLY:-}  # e.g. ONLY="sim tilt30 domain-shifted": just those rows
+views=${VIEWS:-$views}  # e.g. VIEWS=canonical
 for view in $views; do
   for row in "${ROWS[@]}"; do
     name=${row%%|*}; args=${row#*|}
