@@ -11,13 +11,12 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from ogrg_robot.cli.options import (
-    INPUT_VIEW,
-    MGN_PICK,
-    REGION_RULE,
+    INFERENCE,
     AllRegions,
     Checkpoint,
     GraspName,
     GrounderName,
+    Inference,
     InputView,
     MaskThreshold,
     MgnCheckpoint,
@@ -75,13 +74,14 @@ def evaluate(
     grasp: GraspName = "auto",
     checkpoint: Checkpoint = None,
     mgn_checkpoint: MgnCheckpoint = None,
+    inference: Inference = INFERENCE,
     views: Views = None,
     relations: Relations = None,
-    all_regions: AllRegions = False,
-    region_rule: RegionRule = REGION_RULE,
+    all_regions: AllRegions = None,
+    region_rule: RegionRule = None,
     mask_threshold: MaskThreshold = None,
-    mgn_pick: MgnPick = MGN_PICK,
-    input_view: InputView = INPUT_VIEW,
+    mgn_pick: MgnPick = None,
+    input_view: InputView = None,
     workers: Annotated[int | None, typer.Option(
         help="Grasp protocols: processes, one simulated rig each (default: 2, or 1 on a one-core machine). They run "
              "the same cases; with a network a few can end differently, as its float sums change with the threads "
@@ -104,7 +104,7 @@ def evaluate(
     request = EvalRequest(
         protocol=protocol, cases=cases, seed=seed, scenes=scenes, task=task, grounder=grounder, grasp=grasp,
         checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
-        inference=inference_config(views=views, relations=relations, all_regions=all_regions,
+        inference=inference_config(inference=inference, views=views, relations=relations, all_regions=all_regions,
                                    region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
                                    input_view=input_view),
         workers=default_workers() if workers is None else workers, json_out=json_out, rig=rig, sim=sim, domain=domain,

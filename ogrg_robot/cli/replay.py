@@ -9,11 +9,10 @@ from typing import Annotated
 import typer
 
 from ogrg_robot.cli.options import (
-    INPUT_VIEW,
-    MGN_PICK,
-    REGION_RULE,
+    INFERENCE,
     AllRegions,
     DataDir,
+    Inference,
     InputView,
     MaskThreshold,
     MgnPick,
@@ -51,13 +50,14 @@ def replay(
         help="With --checkpoint: the MGN to re-run (default: the shipped one).")] = None,
     grasp: Annotated[str, typer.Option(
         help="With --checkpoint: mgn, geometric or rgs (the checkpoint's RGS maps).")] = "mgn",
+    inference: Inference = INFERENCE,
     views: Views = None,
     relations: Relations = None,
-    all_regions: AllRegions = False,
-    region_rule: RegionRule = REGION_RULE,
+    all_regions: AllRegions = None,
+    region_rule: RegionRule = None,
     mask_threshold: MaskThreshold = None,
-    mgn_pick: MgnPick = MGN_PICK,
-    input_view: InputView = INPUT_VIEW,
+    mgn_pick: MgnPick = None,
+    input_view: InputView = None,
     repair: Annotated[bool, typer.Option(help="Complete a recording whose writer was killed.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
     data_dir: DataDir = None,
@@ -65,7 +65,7 @@ def replay(
     """Open a trial's recording, summarise it, or compare other models on its recorded frames."""
     request = ReplayRequest(
         refs=refs, headless=headless, checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint, grasp=grasp,
-        inference=inference_config(views=views, relations=relations, all_regions=all_regions,
+        inference=inference_config(inference=inference, views=views, relations=relations, all_regions=all_regions,
                                    region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
                                    input_view=input_view),
         repair=repair, as_json=json_out, data_dir=data_dir)

@@ -14,14 +14,13 @@ from typing import TYPE_CHECKING, Annotated, Callable
 import typer
 
 from ogrg_robot.cli.options import (
-    INPUT_VIEW,
-    MGN_PICK,
-    REGION_RULE,
+    INFERENCE,
     AllRegions,
     Checkpoint,
     DataDir,
     GraspName,
     GrounderName,
+    Inference,
     InputView,
     MaskThreshold,
     MgnCheckpoint,
@@ -83,13 +82,14 @@ def trial(
     grasp: GraspName = "auto",
     checkpoint: Checkpoint = None,
     mgn_checkpoint: MgnCheckpoint = None,
+    inference: Inference = INFERENCE,
     views: Views = None,
     relations: Relations = None,
-    all_regions: AllRegions = False,
-    region_rule: RegionRule = REGION_RULE,
+    all_regions: AllRegions = None,
+    region_rule: RegionRule = None,
     mask_threshold: MaskThreshold = None,
-    mgn_pick: MgnPick = MGN_PICK,
-    input_view: InputView = INPUT_VIEW,
+    mgn_pick: MgnPick = None,
+    input_view: InputView = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Perceive, ground, plan and record; do not move.")] = False,
     yes: Annotated[bool, typer.Option(
         "--yes", "-y", help="Real rigs: skip the confirmation before the first motion (a gripper that reads "
@@ -111,7 +111,7 @@ def trial(
     request = TrialRequest(
         instruction=instruction, rig=rig, scene=scene, seed=seed, task=task, grounder=grounder, grasp=grasp,
         checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
-        inference=inference_config(views=views, relations=relations, all_regions=all_regions,
+        inference=inference_config(inference=inference, views=views, relations=relations, all_regions=all_regions,
                                    region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
                                    input_view=input_view),
         dry_run=dry_run, assume_yes=yes, view=view, operator=operator, grounded=yes_no(grounded, "grounded"),

@@ -95,3 +95,19 @@ class InferenceConfig:
 
 
 DEFAULT_INFERENCE = InferenceConfig()  # the shipped inference
+
+# The named settings of `--inference`: "shipped" is today's default (every addition of ours), "paper" the
+# paper's own rule at each step where ours differ: the network grounds the whole Rel instruction, one view,
+# every mask region, the MGN's argmax. Both keep the canonical view, which leaves a frame from the training
+# camera untouched (`--input-view camera` is the paper's for other cameras).
+INFERENCE_SETTINGS: dict[str, InferenceConfig] = {
+    "shipped": DEFAULT_INFERENCE,
+    "paper": InferenceConfig(views="none", relations="network", one_region=False, mgn_pick="argmax"),
+}
+
+
+def named_inference(name: str) -> InferenceConfig:
+    """The config of a named inference setting (INFERENCE_SETTINGS); an unknown name is refused by name."""
+    if name not in INFERENCE_SETTINGS:
+        raise OgrgError(f"unknown --inference '{name}'; choose one of {', '.join(INFERENCE_SETTINGS)}")
+    return INFERENCE_SETTINGS[name]
