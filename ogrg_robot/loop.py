@@ -24,6 +24,7 @@ from ogrg_robot.motion.pick import PlanFailure, plan_pick
 from ogrg_robot.perception import GraspPredictor, Grounder, Grounding, PixelGrasp
 from ogrg_robot.record_sources import rig_clock, scene_objects
 from ogrg_robot.rig import Rig
+from ogrg_robot.signals import interruption_reason
 
 if TYPE_CHECKING:
     from ogrg_robot.motion.kinematics import ArmKinematics
@@ -84,6 +85,17 @@ class TrialLedger(Protocol):
         ...
 
 
+@dataclass(frozen=True)
+class PhaseEvent:
+    """A phase of the loop began (``elapsed_s`` None) or ended; ground's end names its target."""
+
+    phase: str
+    elapsed_s: float | None
+    target: int | None = None  # ground: the instance the mask covers most (simulated rigs)
+    confidence: float | None = None  # ground: the mean score over the mask
+    mask_pixels: int | None = None  # ground
+
+
 @dataclass
 class Services:
     """What the loop needs besides the rig: perception, motion and bookkeeping."""
@@ -98,25 +110,37 @@ class Services:
     operator: str = ""
     checkpoint_hash: str = ""
     view: CanonicalView | None = None  # what the models see: the frame re-drawn from this camera (None: as taken)
+    on_phase: Callable[[PhaseEvent], None] | None = None  # told as each phase begins and ends (live output)
 
 
 class _Phases:
-    def __init__(self, recorder: TrialRecorder | None) -> None:
+    def __init__(self, recorder: TrialRecorder | None, listener: Callable[[PhaseEvent], None] | None = None) -> None:
         self.durations: dict[str, float] = {}
         self._recorder = recorder
+        self._listener = listener
+        self._notes: dict[str, Any] = {}
+
+    def note(self, **fields: Any) -> None:
+        """What the running phase found, told to the listener when it ends."""
+        self._notes.update(fields)
 
     @contextmanager
     def __call__(self, name: str) -> Iterator[None]:
         start = time.perf_counter()
         if self._recorder is not None:
             self._recorder.log_phase_start(name)
-        try:
+        self._notes = {}
+        try:  # the listener too: an interrupt while it prints still ends the phase
+            if self._listener is not None:
+                self._listener(PhaseEvent(name, None))
             yield
         finally:
             elapsed = time.perf_counter() - start
             self.durations[name] = self.durations.get(name, 0.0) + elapsed
             if self._recorder is not None:
                 self._recorder.log_phase(name, elapsed)
+            if self._listener is not None:
+                self._listener(PhaseEvent(name, elapsed, **self._notes))
 
 
 def true_target(rig: Rig, instruction: str) -> int | None:
@@ -137,6 +161,13 @@ def predicted_instance(grounding: Grounding, segmentation: np.ndarray | None) ->
     if not keep.any():
         return None
     return int(ids[keep][np.argmax(counts[keep])])
+
+
+def grounding_confidence(grounding: Grounding) -> float | None:
+    """The mean score over the mask (None without a score map or a mask)."""
+    if grounding.score is None or grounding.empty:
+        return None
+    return float(np.asarray(grounding.score, dtype=float)[np.asarray(grounding.mask, bool)].mean())
 
 
 def method_name(services: Services) -> str:
@@ -168,7 +199,7 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
     recorder = services.recorder_factory(trial_id, metadata) if services.recorder_factory else None
     if recorder is not None:  # one clock for the whole recording: the rig's (simulated time in simulation)
         recorder.attach(rig_clock(rig), scene_objects(rig))
-    phases = _Phases(recorder)
+    phases = _Phases(recorder, services.on_phase)
     outcome = TrialOutcome(trial_id=trial_id, status="running",
                            recording_path=str(recorder.path) if recorder is not None else None)
     if services.ledger is not None and outcome.recording_path:
@@ -186,7 +217,9 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
             grounding = services.grounder.ground(frame, instruction)
             if recorder is not None:
                 recorder.log_grounding(grounding)
-        outcome.target = predicted_instance(grounding, frame.segmentation)
+            outcome.target = predicted_instance(grounding, frame.segmentation)
+            phases.note(target=outcome.target, confidence=grounding_confidence(grounding),
+                        mask_pixels=int(np.asarray(grounding.mask, bool).sum()))
         expected = true_target(rig, instruction)
         if expected is not None:
             outcome.grounding_correct = outcome.target == expected
@@ -226,8 +259,8 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
         if rig.truth is not None and expected is not None:
             outcome.grasp_success = expected in lifted
         return _finish(services, outcome, phases, "done", None)
-    except KeyboardInterrupt:
-        _abort(rig, services, outcome, phases, "interrupted by the operator (Ctrl-C)", recorder)
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP under ``signals.stop_signals_as_interrupt``
+        _abort(rig, services, outcome, phases, interruption_reason(exc), recorder)
         raise
     except DriverError as exc:
         _abort(rig, services, outcome, phases, f"driver error: {exc}", recorder)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from ogrg_robot.errors import OgrgError
+
 ENV_VAR = "OGRG_DATA_DIR"
 
 
@@ -16,7 +18,11 @@ def data_dir(override: str | os.PathLike | None = None) -> Path:
         path = Path(os.environ[ENV_VAR])
     else:
         path = Path.home() / ".local" / "share" / "ogrg"
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # one line, not a traceback: nothing can be recorded there
+        raise OgrgError(f"the data directory {path} cannot be created ({exc.strerror}): give a writable one with "
+                        f"--data-dir or ${ENV_VAR}") from exc
     return path
 
 

@@ -663,6 +663,7 @@ class TrialRecorder:
         phase = self.story.phases.setdefault(name, PhaseTime(started_s=t))
         phase.took_s = (phase.took_s or 0.0) + float(duration_s)
         self._log_story()
+        self.rec.flush()  # on disk now: after a SIGKILL the file reads back up to this phase
 
     def log_event(self, text: str, level: str = "INFO") -> None:
         import rerun as rr

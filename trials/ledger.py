@@ -27,6 +27,7 @@ from ogrg_robot.errors import OgrgError
 STATUSES = ("running", "done", "failed", "aborted")
 FINISHED = ("done", "failed")  # what reports count
 BUSY_TIMEOUT_MS = 30_000
+BUSY_TIMEOUT_ENV = "OGRG_LEDGER_BUSY_TIMEOUT_S"  # how long to wait for another process's write lock (default 30 s)
 
 # column -> SQL type; the order is the table's
 COLUMNS: dict[str, str] = {
@@ -59,6 +60,23 @@ COLUMNS: dict[str, str] = {
 BOOL_COLUMNS = ("grounding_correct", "grasp_success")
 JSON_COLUMNS = ("phase_durations", "extra")
 _WRITABLE = set(COLUMNS) - {"id", "started_at", "pid", "host", "proc_start"}
+
+
+class LedgerError(OgrgError):
+    """The ledger cannot be read or written: a trial must not start (it could not be recorded)."""
+
+
+def ledger_problem(path: Path, exc: BaseException) -> LedgerError:
+    """One line naming the file, what is wrong and what to do."""
+    text = str(exc)
+    if isinstance(exc, sqlite3.DatabaseError) and ("not a database" in text or "malformed" in text):
+        return LedgerError(f"the ledger {path} is damaged ({text}): move it aside (mv {path} {path}.damaged) and "
+                           f"run again to start a new one")
+    if "locked" in text or "busy" in text:
+        return LedgerError(f"the ledger {path} is locked by another process ({text}): let it finish or stop it "
+                           f"(fuser {path} shows which), then run again")
+    return LedgerError(f"the ledger {path} cannot be written ({text}): make its folder writable, or give another "
+                       f"data directory with --data-dir")
 
 
 def utc_now() -> str:
@@ -119,9 +137,15 @@ def _decode(row: sqlite3.Row) -> dict:
 class Ledger:
     """The trial table in one SQLite file. Safe to use from several processes at once."""
 
-    def __init__(self, path: str | Path, reap: bool = True):
+    def __init__(self, path: str | Path, reap: bool = True, busy_timeout_s: float | None = None):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if busy_timeout_s is None:
+            busy_timeout_s = float(os.environ.get(BUSY_TIMEOUT_ENV, BUSY_TIMEOUT_MS / 1000))
+        self.busy_timeout_s = busy_timeout_s
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ledger_problem(self.path, exc) from exc
         self.host = socket.gethostname()
         with self._connect() as conn:
             mode = conn.execute("PRAGMA journal_mode=WAL").fetchone()[0]
@@ -142,11 +166,20 @@ class Ledger:
 
     @contextlib.contextmanager
     def _connect(self) -> Iterator[sqlite3.Connection]:
-        conn = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_MS / 1000, isolation_level=None)
-        conn.row_factory = sqlite3.Row
-        conn.execute(f"PRAGMA busy_timeout={BUSY_TIMEOUT_MS}")
+        """A connection; a damaged, locked or unwritable file becomes one ``LedgerError`` line (a duplicate id's
+        IntegrityError is the caller's to word)."""
         try:
+            conn = sqlite3.connect(self.path, timeout=self.busy_timeout_s, isolation_level=None)
+        except sqlite3.Error as exc:
+            raise ledger_problem(self.path, exc) from exc
+        try:
+            conn.row_factory = sqlite3.Row
+            conn.execute(f"PRAGMA busy_timeout={int(self.busy_timeout_s * 1000)}")
             yield conn
+        except sqlite3.IntegrityError:
+            raise
+        except sqlite3.DatabaseError as exc:
+            raise ledger_problem(self.path, exc) from exc
         finally:
             conn.close()
 

@@ -67,6 +67,7 @@ class TrialRequest:
     data_dir: Path | None
     sim: bool = False  # a real rig's file run in simulation (its calibrated camera pose)
     no_input: bool = False  # never ask (which object, where several match): refuse instead
+    quiet: bool = False  # no live output of the phases
 
 
 def trial(
@@ -106,8 +107,13 @@ def trial(
     sim: Annotated[bool, typer.Option(
         "--sim", help="Run a real rig's file in simulation: the simulated rig with the camera where its "
                       "calibration puts it (try a camera placement before the robot).")] = False,
+    quiet: Annotated[bool, typer.Option(
+        "--quiet", "-q", help="Print no line per phase as the trial runs (for scripts); the verdict still.")] = False,
 ) -> None:
-    """Run one perceive -> ground -> grasp -> verify trial and record it (the inference options as `ogrg eval`'s)."""
+    """Run one perceive -> ground -> grasp -> verify trial and record it (the inference options as `ogrg eval`'s).
+
+    Exit codes: 0 done, 1 ran but not done (failed or aborted), 2 could not run (bad input, an unusable ledger),
+    130 Ctrl-C, 143 SIGTERM, 129 SIGHUP (each stops the arm and marks the trial aborted)."""
     request = TrialRequest(
         instruction=instruction, rig=rig, scene=scene, seed=seed, task=task, grounder=grounder, grasp=grasp,
         checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
@@ -115,8 +121,21 @@ def trial(
                                    region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
                                    input_view=input_view),
         dry_run=dry_run, assume_yes=yes, view=view, operator=operator, grounded=yes_no(grounded, "grounded"),
-        grasped=yes_no(grasped, "grasped"), data_dir=data_dir, sim=sim, no_input=no_input)
-    raise typer.Exit(run_trial_command(request))
+        grasped=yes_no(grasped, "grasped"), data_dir=data_dir, sim=sim, no_input=no_input, quiet=quiet)
+    try:
+        code = run_trial_command(request)
+    except KeyboardInterrupt as exc:
+        raise interrupted_exit(exc) from exc
+    raise typer.Exit(code)
+
+
+def interrupted_exit(exc: KeyboardInterrupt) -> typer.Exit:
+    """What an interrupted trial prints and exits with (Typer would turn the interrupt into a silent 130)."""
+    from ogrg_robot.signals import exit_code, interruption_reason
+
+    typer.secho(f"aborted ({interruption_reason(exc)}): the arm was stopped and the trial marked aborted",
+                err=True, fg="yellow")
+    return typer.Exit(exit_code(exc))
 
 
 def sim_scene(scene: str, seed: int) -> SceneSpec:
@@ -163,6 +182,11 @@ def trial_services(rig: Rig, choice: Choice, request: TrialRequest, ledger: Ledg
                                   confirm=None if request.assume_yes else confirm_motion, operator=request.operator)
     # --yes never opens a closed gripper nor skips the hand-over's wait: that needs someone at the terminal.
     services.await_handover = handover_wait()
+    if not request.quiet:
+        from ogrg_robot.live import phase_printer
+
+        names = {o.instance_id: o.name for o in rig.truth.objects()} if rig.truth is not None else {}
+        services.on_phase = phase_printer(names)
     return services
 
 
@@ -237,12 +261,13 @@ def describe_rig(config: RigConfig) -> str:
     return "simulated Panda with a soft gripper" if not config.is_real else f"real rig from {config.source}"
 
 
-def run_trial_command(request: TrialRequest) -> int:
-    """What `ogrg trial` does; returns the exit code (0: the trial is done)."""
+def run_trial_command(request: TrialRequest, ledger: Ledger | None = None) -> int:
+    """What `ogrg trial` does; returns the exit code (0: the trial is done). ``ledger``: a session's (default: the
+    data directory's, opened before the rig, so that nothing moves when the trial could not be recorded)."""
     from ogrg_robot import paths
     from ogrg_robot import services as svc
-    from ogrg_robot.loop import method_name, run_trial
     from ogrg_robot.rig import load_config
+    from ogrg_robot.signals import stop_signals_as_interrupt
     from trials.ledger import Ledger
 
     if not request.instruction.strip():
@@ -255,9 +280,17 @@ def run_trial_command(request: TrialRequest) -> int:
         config = sim_twin(config, calibrated_pose(config, warn=warn))
     choice = svc.resolve_choice(request.grounder, request.grasp, request.task, simulated=not config.is_real)
     root = paths.data_dir(request.data_dir)
+    if ledger is None:
+        ledger = Ledger(paths.ledger_path(root))
+    with stop_signals_as_interrupt():
+        return _run_on_rig(request, config, choice, ledger, root)
+
+
+def _run_on_rig(request: TrialRequest, config: RigConfig, choice: Choice, ledger: Ledger, root: Path) -> int:
+    from ogrg_robot.loop import method_name, run_trial
+
     rig = open_trial_rig(config, request.scene, request.seed)
     try:
-        ledger = Ledger(paths.ledger_path(root))
         services = trial_services(rig, choice, request, ledger, root)
         typer.echo(f"rig: {rig.name} ({describe_rig(rig.config)}); method: {method_name(services)}")
         if ignored := ignored_words(request.instruction):
