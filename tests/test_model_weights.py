@@ -32,7 +32,7 @@ def test_a_timm_swin_checkpoint_loads_into_the_staged_backbone(tmp_path):
     block = swin13.layers[2].blocks[1]
     assert block.attn.relative_position_bias_table.shape == (25 * 25, 4)
     assert torch.equal(block.attn.qkv.weight, theirs["layers.2.blocks.1.attn.qkv.weight"])
-    with pytest.raises(OgrgError, match="does not fit"):
+    with pytest.raises(OgrgError, match="patch_embed.proj.weight is 32x3x4x4 in the file, 64x3x4x4 in the preset"):
         build_swin(SwinConfig(embed_dim=64, depths=(1, 1, 2, 1), num_heads=(2, 4, 8, 16)), 224, weights=str(path))
     with pytest.raises(OgrgError, match="does not exist"):
         build_swin(cfg, 224, weights=str(tmp_path / "nope.pth"))
@@ -63,5 +63,5 @@ def test_a_torchvision_resnet18_loads_into_the_depth_branch(tmp_path):
     assert torch.equal(branch.trunk.layer3[1].conv2.weight, sd["layer3.1.conv2.weight"])
     # The RGB stem becomes a one-channel stem that responds to a grey image as the RGB one did.
     torch.testing.assert_close(branch.trunk.conv1.weight[:, 0], sd["conv1.weight"].sum(dim=1))
-    with pytest.raises(OgrgError, match="do not fit"):
+    with pytest.raises(OgrgError, match="tensor conv1.weight is 64x1x7x7 in the file, 16x1x7x7 in the preset"):
         DepthBranch(DepthConfig(widths=(16, 32, 64, 128), weights=str(path)), out_channels=32)

@@ -21,6 +21,7 @@ from ogrg_robot.errors import OgrgError
 from ogrg_robot.train.defaults import describe, short_float
 
 if TYPE_CHECKING:
+    from ogrg_robot.model.config import OGRGConfig
     from ogrg_robot.train.engine import TrainConfig
 
 RGS_VERSION = "multiple"  # the refer/<version> folder of OCID-VLG
@@ -53,8 +54,9 @@ class TrainRequest:
     reference_loss: float  # rga
     flip_augment: bool  # rga
     version: str | None  # rgs
-    visual_weights: Path | None  # rgs
-    text_weights: Path | None  # rgs
+    visual_weights: Path | None  # rga, rgs
+    text_weights: Path | None  # rga, rgs
+    depth_weights: Path | None  # rga, rgs: the depth branch; mgn: the MGN's trunk
     data_dir: Path | None
 
 
@@ -102,9 +104,14 @@ def train(
     version: Annotated[str | None, typer.Option(
         help=f"rgs: the refer/<version> folder of OCID-VLG. Default: {RGS_VERSION}.")] = None,
     visual_weights: Annotated[Path | None, typer.Option(
-        help="rgs: a local timm Swin checkpoint for the visual backbone.")] = None,
+        help="rga/rgs: the visual backbone's pretrained weights, a local timm Swin state dict (.pth, .bin) or "
+             ".safetensors file of the preset's variant (paper: Swin-B).")] = None,
     text_weights: Annotated[Path | None, typer.Option(
-        help="rgs: a local transformers BERT folder for the text encoder.")] = None,
+        help="rga/rgs: the text encoder's, a local transformers BERT folder (config.json, weights, tokenizer; "
+             "paper: bert-base-uncased). Default: the preset's (tiny: the packaged all-MiniLM-L6-v2).")] = None,
+    depth_weights: Annotated[Path | None, typer.Option(
+        help="A local torchvision ResNet-18 state dict: rga/rgs: for the depth branch; mgn: for the MGN's trunk "
+             "(the stem averaged over the input channels). Needs ResNet-18 widths (paper presets).")] = None,
     data_dir: DataDir = None,
 ) -> None:
     """Train OGRG-RGA, the MGN, or OGRG-RGS; runs under torchrun for several processes (DDP)."""
@@ -113,7 +120,7 @@ def train(
         weight_decay=weight_decay, poly_power=poly_power, workers=workers, checkpoint_every=checkpoint_every,
         seed=seed, image_size=image_size, threads=threads, resume=resume, export=export, init=init,
         freeze_text=freeze_text, reference_loss=reference_loss, flip_augment=flip_augment, version=version,
-        visual_weights=visual_weights, text_weights=text_weights, data_dir=data_dir)
+        visual_weights=visual_weights, text_weights=text_weights, depth_weights=depth_weights, data_dir=data_dir)
     raise typer.Exit(run_training(request))
 
 
@@ -126,8 +133,8 @@ def _refuse_options_of_other_tasks(request: TrainRequest) -> None:
         ("--reference-loss", request.reference_loss != 0.0, ("rga",)),
         ("--flip-augment", request.flip_augment, ("rga",)),
         ("--version", request.version is not None, ("rgs",)),
-        ("--visual-weights", request.visual_weights is not None, ("rgs",)),
-        ("--text-weights", request.text_weights is not None, ("rgs",)),
+        ("--visual-weights", request.visual_weights is not None, ("rga", "rgs")),  # the MGN has no Swin, no BERT
+        ("--text-weights", request.text_weights is not None, ("rga", "rgs")),
     ]
     for flag, given, tasks in only_for:
         if given and request.task not in tasks:
@@ -181,15 +188,42 @@ def run_training(request: TrainRequest) -> int:
     return 0
 
 
+def _with_pretrained(request: TrainRequest) -> str | OGRGConfig:
+    """The preset, as the config it names with the pretrained weights given (loaded, and their shapes checked,
+    when the model is built); the name itself when none is given."""
+    from ogrg_robot.model.config import preset_config, with_weights
+
+    given = (request.visual_weights, request.text_weights, request.depth_weights)
+    if all(path is None for path in given):
+        return request.preset
+    visual, text, depth = (None if path is None else str(path) for path in given)
+    config = preset_config(request.preset, "rgs" if request.task == "rgs" else "rga", image_size=request.image_size)
+    if request.task == "mgn":
+        return with_weights(config, mgn=depth)
+    return with_weights(config, visual=visual, text=text, depth=depth)
+
+
+def _note_random_backbones(request: TrainRequest) -> None:
+    if request.preset.startswith("paper") and request.init is None and not (
+            request.visual_weights and request.text_weights):
+        _echo("note: the paper preset starts from random Swin-B / bert-base weights unless --visual-weights "
+              "and --text-weights give local pretrained ones (nothing is downloaded)")
+
+
 def _train_rga_or_mgn(request: TrainRequest, cfg: TrainConfig) -> None:
     from ogrg_robot.train.rga import train_grounding, train_mgn
 
+    preset = _with_pretrained(request)
     if request.task == "rga":
-        result = train_grounding(request.data, request.preset, cfg, export=request.export,
+        _note_random_backbones(request)
+        # train_grounding and train_mgn resolve their preset with resolve_config, which takes a config as well as
+        # a name; their annotation says only str.
+        result = train_grounding(request.data, preset, cfg, export=request.export,  # type: ignore[arg-type]
                                  image_size=request.image_size, freeze_text=request.freeze_text, init=request.init,
                                  reference_weight=request.reference_loss, flip_augment=request.flip_augment)
     else:
-        result = train_mgn(request.data, request.preset, cfg, export=request.export, init=request.init)
+        result = train_mgn(request.data, preset, cfg,  # type: ignore[arg-type]
+                           export=request.export, init=request.init)
     _echo(f"trained {result.step} steps in {result.seconds:.0f} s; final loss {result.final_loss}")
     if request.export:
         _echo(f"exported {request.export}")
@@ -198,14 +232,9 @@ def _train_rga_or_mgn(request: TrainRequest, cfg: TrainConfig) -> None:
 def _train_rgs(request: TrainRequest, cfg: TrainConfig) -> None:
     from ogrg_robot.train.rgs import train_rgs
 
-    if request.preset.startswith("paper") and request.init is None and not (
-            request.visual_weights and request.text_weights):
-        _echo("note: the paper preset starts from random Swin-B / bert-base weights unless --visual-weights "
-              "and --text-weights give local pretrained ones (nothing is downloaded)")
-    outcome = train_rgs(request.data[0], cfg, preset=request.preset, version=request.version or RGS_VERSION,
-                        image_size=request.image_size, init=request.init,
-                        visual_weights=str(request.visual_weights) if request.visual_weights else None,
-                        text_weights=str(request.text_weights) if request.text_weights else None)
+    _note_random_backbones(request)
+    outcome = train_rgs(request.data[0], cfg, preset=_with_pretrained(request),
+                        version=request.version or RGS_VERSION, image_size=request.image_size, init=request.init)
     r = outcome.result
     loss = f"; last loss {r.final_loss:.4f}" if r.final_loss is not None else ""
     _echo(f"trained to step {r.step} ({r.epochs_done:.2f} epochs) on {r.world_size} process(es) in {r.seconds:.0f} s"

@@ -19,6 +19,7 @@ from ogrg_robot.model.config import MINILM, DepthConfig, SwinConfig, TextConfig
 
 if TYPE_CHECKING:
     from timm.models.swin_transformer import SwinTransformer
+    from transformers import BertConfig
 
 
 # ----------------------------------------------------------------------------- weights files
@@ -36,6 +37,27 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
         if isinstance(sd, dict) and key in sd and isinstance(sd[key], dict):
             sd = sd[key]
     return sd
+
+
+def check_shapes(path: str | Path, what: str, got: dict[str, tuple[int, ...]], want: dict[str, tuple[int, ...]],
+                 hint: str, *, complete: bool = True) -> None:
+    """Refuse weights whose tensors do not fit, in one line naming the file and the first tensor that does not
+    (in the model's order): a shape that differs, or with ``complete`` one the file lacks."""
+    for key, shape in want.items():
+        if key not in got:
+            if complete:
+                raise OgrgError(f"{what} {path}: tensor {key} is missing from the file: {hint}")
+        elif tuple(got[key]) != tuple(shape):
+            raise OgrgError(f"{what} {path}: tensor {key} is {_shape(got[key])} in the file, "
+                            f"{_shape(shape)} in the preset's model: {hint}")
+
+
+def _shape(shape: tuple[int, ...]) -> str:
+    return "x".join(str(n) for n in shape) or "a scalar"
+
+
+def shapes_of(module: nn.Module) -> dict[str, tuple[int, ...]]:
+    return {k: tuple(v.shape) for k, v in module.state_dict().items()}
 
 
 # ----------------------------------------------------------------------------- Swin
@@ -76,11 +98,19 @@ def load_swin_weights(swin: nn.Module, path: str | Path) -> None:
     from timm.models.swin_transformer import checkpoint_filter_fn
 
     hint = "use a checkpoint of the preset's Swin variant (paper: Swin-B)"
+    raw = read_state_dict(path)
+    # Before timm's filter (which resizes the relative-position tables to our windows, and may fail on a wrong
+    # variant with a message that names no tensor): every tensor the file and the model share by name must fit.
+    resized = ("relative_position_bias_table", "relative_position_index", "attn_mask")
+    want = {k: v for k, v in shapes_of(swin).items() if not k.endswith(resized)}
+    check_shapes(path, "Swin weights", {k: tuple(v.shape) for k, v in raw.items()}, want, hint, complete=False)
     try:
         with warnings.catch_warnings():  # timm's table resizing trips torch performance/deprecation notices
             warnings.simplefilter("ignore", UserWarning)
-            sd = checkpoint_filter_fn(read_state_dict(path), swin)
+            sd = checkpoint_filter_fn(raw, swin)
         sd = {k: v for k, v in sd.items() if not k.startswith(("head.", "norm."))}
+        check_shapes(path, "Swin weights", {k: tuple(v.shape) for k, v in sd.items()}, shapes_of(swin), hint,
+                     complete=False)
         missing, unexpected = swin.load_state_dict(sd, strict=False)
     except (RuntimeError, ValueError, KeyError) as exc:
         first = str(exc).strip().splitlines()[-1].strip()
@@ -128,6 +158,7 @@ class TextEncoder(nn.Module):
         _quiet_transformers()
         folder = text_folder(cfg.source)
         if folder is not None and load_weights:
+            check_text_folder(folder, self._bert_config(cfg, None, BertConfig))
             self.bert = BertModel.from_pretrained(str(folder), add_pooling_layer=False)
         else:
             self.bert = BertModel(self._bert_config(cfg, folder, BertConfig), add_pooling_layer=False)
@@ -176,6 +207,47 @@ class TextEncoder(nn.Module):
     def forward(self, input_ids: torch.Tensor, attention_mask: torch.Tensor) -> torch.Tensor:
         hidden = self.embed(input_ids)
         return self.run_layers(hidden, self.layer_mask(hidden, attention_mask), 0, self.num_layers)
+
+
+def _weights_files(folder: Path) -> list[Path]:
+    """The weights files of a transformers model folder: safetensors first (as transformers prefers), sharded or not."""
+    import json
+
+    for name in ("model.safetensors", "pytorch_model.bin"):
+        index = folder / f"{name}.index.json"
+        if index.is_file():
+            return [folder / f for f in sorted(set(json.loads(index.read_text())["weight_map"].values()))]
+        if (folder / name).is_file():
+            return [folder / name]
+    raise OgrgError(f"text model folder {folder} has no model.safetensors or pytorch_model.bin: give a local "
+                    "transformers model folder with its weights")
+
+
+def _file_shapes(path: Path) -> dict[str, tuple[int, ...]]:
+    if path.suffix == ".safetensors":
+        from safetensors import safe_open
+
+        with safe_open(str(path), framework="pt") as f:
+            return {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}
+    return {k: tuple(v.shape) for k, v in torch.load(str(path), map_location="meta", weights_only=True).items()}
+
+
+def check_text_folder(folder: Path, preset: BertConfig) -> None:
+    """Refuse a BERT folder whose tensors do not fit the preset's encoder (``preset``: its BertConfig), naming
+    the first; transformers would otherwise leave a missing tensor randomly initialised, silently."""
+    from transformers import BertModel
+
+    got: dict[str, tuple[int, ...]] = {}
+    for path in _weights_files(folder):
+        for key, shape in _file_shapes(path).items():
+            # BertForPreTraining-style files (bert-base-uncased) prefix the encoder with "bert." and old ones
+            # name LayerNorm's tensors gamma and beta; transformers maps both when loading.
+            key = key.removeprefix("bert.").replace("LayerNorm.gamma", "LayerNorm.weight")
+            got[key.replace("LayerNorm.beta", "LayerNorm.bias")] = shape
+    with torch.device("meta"):  # shapes only: no memory, no initialisation
+        want = shapes_of(BertModel(preset, add_pooling_layer=False))
+    want.pop("embeddings.position_ids", None)  # a buffer transformers rebuilds; not every file has it
+    check_shapes(folder, "text weights", got, want, "use a preset whose text dimensions match the folder")
 
 
 def load_tokenizer(cfg: TextConfig):
@@ -246,11 +318,13 @@ def load_resnet_weights(trunk: ResNetTrunk, path: str | Path) -> None:
     if stem is not None and stem.shape[1] != trunk.in_channels:
         mean = stem.mean(dim=1, keepdim=True)
         sd["conv1.weight"] = mean.repeat(1, trunk.in_channels, 1, 1) * (3.0 / trunk.in_channels)
-    try:
-        trunk.load_state_dict(sd, strict=True)
-    except RuntimeError as exc:
-        raise OgrgError(f"ResNet weights {path} do not fit this trunk (widths {trunk.widths}): "
-                        "use a resnet18 state dict with a ResNet-18-width preset") from exc
+    hint = f"the trunk has widths {trunk.widths}: use a resnet18 state dict with a ResNet-18-width preset"
+    want = shapes_of(trunk)
+    check_shapes(path, "ResNet weights", {k: tuple(v.shape) for k, v in sd.items()}, want, hint)
+    unexpected = [k for k in sd if k not in want]
+    if unexpected:
+        raise OgrgError(f"ResNet weights {path}: tensor {unexpected[0]} is not in the preset's trunk: {hint}")
+    trunk.load_state_dict(sd, strict=True)
 
 
 class DepthBranch(nn.Module):
