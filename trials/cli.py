@@ -114,13 +114,14 @@ def label(
 @app.command()
 @_one_line_errors
 def report(
-    by: str = typer.Option("method", "--by", help="Group by method, kind, rig or scene."),
+    by: str = typer.Option("method", "--by", help="Group by method, kind, rig, scene or session."),
     compare: Optional[tuple[str, str]] = typer.Option(None, "--compare", help="Two methods to compare on the same scenes (exact McNemar)."),
     csv: bool = typer.Option(False, "--csv", help="Print CSV instead of the table."),
     json_out: bool = typer.Option(False, "--json", help="Print JSON instead of the table."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Also write a bar chart with 95% intervals to this PNG."),
     rig: Optional[str] = typer.Option(None, help="Only trials on this rig."),
     method: Optional[list[str]] = typer.Option(None, "--method", help="Only these methods (repeatable)."),
+    session: Optional[str] = typer.Option(None, "--session", help="Only the trials of this session (its id)."),
     data_dir: Optional[Path] = DataDir,
 ) -> None:
     """Grounding and grasp success rates with Wilson 95% intervals, like the paper's real-robot table."""
@@ -135,7 +136,12 @@ def report(
         filters["rig"] = rig
     if method:
         filters["method"] = list(method)
-    rows = _ledger(data_dir).rows(**filters)
+    ledger = _ledger(data_dir)
+    if session:
+        from trials.sessions import SessionBook
+
+        filters["session_id"] = SessionBook(ledger).get(session)["id"]
+    rows = ledger.rows(**filters)
     if not rows:
         raise OgrgError("the ledger has no trials to report (check --data-dir and the filters)")
     groups = rep.group_rates(rows, by=by)

@@ -56,6 +56,8 @@ COLUMNS: dict[str, str] = {
     "label_source": "TEXT",  # "ground_truth" (sim), "operator" (prompt), "label" (ogrg trials label)
     "labelled_at": "TEXT",
     "extra": "TEXT",  # JSON object for anything else a caller wants kept
+    "session_id": "TEXT",  # the session the trial ran in (trials.sessions), if any
+    "session_slot": "TEXT",  # which trial of the session's plan it was (ogrg_robot.session.Slot.key)
 }
 BOOL_COLUMNS = ("grounding_correct", "grasp_success")
 JSON_COLUMNS = ("phase_durations", "extra")

@@ -23,7 +23,8 @@ Z_95 = 1.959963984540054  # two-sided 95 % normal quantile
 ALPHA = 0.05
 
 # --by choice -> ledger column
-GROUP_COLUMNS = {"method": "method", "kind": "instruction_kind", "rig": "rig", "scene": "scene_id"}
+GROUP_COLUMNS = {"method": "method", "kind": "instruction_kind", "rig": "rig", "scene": "scene_id",
+                 "session": "session_id"}
 OUTCOMES = {"grounding": "grounding_correct", "grasp": "grasp_success"}
 
 
