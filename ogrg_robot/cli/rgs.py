@@ -24,21 +24,32 @@ def _echo(text: str) -> None:
 
 def rgs_eval_command(checkpoint: Path, data: Path, *, split: str = "test", version: str = "multiple",
                      batch_size: int = 8, workers: int = 2, limit: int | None = None, name: str | None = None,
-                     out_json: Path | None = None, device: str | None = None, progress: bool = True) -> int:
+                     out_json: Path | None = None, device: str | None = None, progress: bool = True,
+                     metric: str = "paper") -> int:
     """mIoU, J@1, J@Any of an RGS checkpoint on a split, printed in the paper's table layout; the exit code."""
+    from ogrg_robot.errors import OgrgError
     from ogrg_robot.train.engine import dist_info, shutdown_distributed
-    from ogrg_robot.train.rgs import eval_rgs, rgs_table, write_report
+    from ogrg_robot.train.rgs import METRICS, eval_rgs, rgs_table, write_report
 
+    if metric not in METRICS:
+        raise OgrgError(f"unknown --metric '{metric}'; choose one of {', '.join(METRICS)}")
     try:
         report = eval_rgs(checkpoint, data, split=split, version=version, batch_size=batch_size, workers=workers,
-                          device=device, limit=limit, progress=progress, keep_per_sample=out_json is not None)
+                          device=device, limit=limit, progress=progress, keep_per_sample=out_json is not None,
+                          metric=metric)
     finally:
         shutdown_distributed()
     label = name or Path(checkpoint).stem
-    _echo(rgs_table([(label, report.scores), (f"{label} (CROG's reference angle test)", report.reference_scores)]))
     s = report.scores
-    _echo(f"{int(s['samples'])} expressions of {version}/{split}; oIoU {100 * s['oIoU']:.2f}; J@N: IoU > 0.25 and "
-          "angle difference < 30 deg (wrap-around at 180 deg)")
+    if metric == "crog":
+        _echo(rgs_table([(f"{label} (CROG's evaluation)", s)]))
+        _echo(f"{int(s['samples'])} expressions of {version}/{split}; oIoU {100 * s['oIoU']:.2f}; CROG's rules: "
+              "rasterized 640x480 rectangles (x >= 480 dropped), reject only |a-b| > 30 and |a+b| > 30 deg, "
+              "sigmoid Q and width, mask > 0.35")
+    else:
+        _echo(rgs_table([(label, s), (f"{label} (CROG's reference angle test)", report.reference_scores)]))
+        _echo(f"{int(s['samples'])} expressions of {version}/{split}; oIoU {100 * s['oIoU']:.2f}; J@N: IoU > 0.25 "
+              "and angle difference < 30 deg (wrap-around at 180 deg)")
     if out_json is not None and dist_info().is_main:
         write_report(report, out_json)
         _echo(f"report: {out_json}")
@@ -81,10 +92,15 @@ def evaluate(
     name: Annotated[str | None, typer.Option(help="Row label in the table (default: the checkpoint's name).")] = None,
     out_json: Annotated[Path | None, typer.Option("--json", help="Also write the scores (and per-sample "
                                                                  "results).")] = None,
+    metric: Annotated[str, typer.Option(
+        help="paper: exact rectangle IoU and angle difference (wrap-around at 180 deg), the checkpoint's mask "
+             "threshold, plus a row with CROG's angle test; crog: CROG's evaluation code's rules (rasterized "
+             "640x480 rectangles that drop x >= 480, its angle test, sigmoid on Q and width, mask > 0.35), to "
+             "compare with its published numbers.")] = "paper",
 ) -> None:
     """Evaluate an RGS checkpoint: mIoU, J@1, J@Any (paper's table layout)."""
     raise typer.Exit(rgs_eval_command(checkpoint, data, split=split, version=version, batch_size=batch_size,
-                                      workers=workers, limit=limit, name=name, out_json=out_json))
+                                      workers=workers, limit=limit, name=name, out_json=out_json, metric=metric))
 
 
 @rgs_app.command("fixture")

@@ -246,38 +246,53 @@ def train_rgs(
 @dataclass
 class RgsEvalReport:
     scores: dict[str, float]  # mIoU, oIoU, J@1, J@Any (fractions), samples: with the correct angle test
-    reference_scores: dict[str, float]  # the same with CROG's reference angle test
+    reference_scores: dict[str, float]  # the same with CROG's reference angle test (metric crog: empty)
     split: str
     version: str
     checkpoint: str | None = None
     per_sample: list[dict] = field(default_factory=list)
+    metric: str = "paper"  # METRICS: paper (scores: exact geometry), crog (scores: CROG's evaluation code's rules)
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
 
 
+METRICS = ("paper", "crog")
+
+
 def predict_sample(outputs: dict[str, np.ndarray], frame_size: tuple[int, int], image_size: int,
                    width_scale_px: float, mask_threshold: float, top_k: int = 5,
-                   peak_threshold: float = PEAK_THRESHOLD):
+                   peak_threshold: float = PEAK_THRESHOLD, metric: str = "paper"):
     """(mask, [(rect, q), ...]) in original-image pixels from one sample's (S, S) output maps.
 
-    ``peak_threshold``: Q peaks at or below it are no grasp (CROG: 0.4).
+    ``peak_threshold``: Q peaks at or below it are no grasp (CROG: 0.4). ``metric`` crog decodes as CROG's
+    evaluation does: a sigmoid on the quality and width maps (trained raw) and the mask at > 0.35.
     """
+    from ogrg_robot.grasp.crog_metrics import MASK_THRESHOLD
     from ogrg_robot.model.preprocess import Letterbox, unletterbox
 
     box = Letterbox.fit(frame_size[0], frame_size[1], image_size)
     prob = unletterbox(expit(outputs["mask"]), box)
-    quality = np.clip(unletterbox(outputs["quality"], box), 0.0, 1.0)
     sin2, cos2 = unletterbox(np.stack([outputs["sin2"], outputs["cos2"]]), box)
-    width_px = np.clip(unletterbox(outputs["width"], box), 0.0, None) * width_scale_px / box.scale
+    if metric == "crog":
+        quality = unletterbox(expit(outputs["quality"]), box)
+        width_px = unletterbox(expit(outputs["width"]), box) * width_scale_px / box.scale
+        mask = prob > MASK_THRESHOLD
+    else:
+        quality = np.clip(unletterbox(outputs["quality"], box), 0.0, 1.0)
+        width_px = np.clip(unletterbox(outputs["width"], box), 0.0, None) * width_scale_px / box.scale
+        mask = prob >= mask_threshold
     grasps = decode_peaks(quality, 0.5 * np.arctan2(sin2, cos2), width_px, top_k=top_k, threshold=peak_threshold)
-    return prob >= mask_threshold, grasps
+    return mask, grasps
 
 
 def evaluate_model(model, config, ocid: OcidVlg, *, batch_size: int = 8, workers: int = 0, device=None,
                    limit: int | None = None, progress: bool = True, keep_per_sample: bool = False,
-                   peak_threshold: float = PEAK_THRESHOLD):
-    """(scores, reference_scores, per_sample) of ``model`` on ``ocid``; shards across torchrun ranks."""
+                   peak_threshold: float = PEAK_THRESHOLD, metric: str = "paper"):
+    """(scores, reference_scores, per_sample) of ``model`` on ``ocid``; shards across torchrun ranks.
+
+    ``metric`` crog: scores by CROG's rules (grasp.crog_metrics), and no reference scores (empty)."""
+    from ogrg_robot.grasp.crog_metrics import CrogScores
     import torch
     from torch.utils.data import DataLoader, Subset
 
@@ -291,7 +306,10 @@ def evaluate_model(model, config, ocid: OcidVlg, *, batch_size: int = 8, workers
     indices = list(range(len(dataset) if limit is None else min(limit, len(dataset))))
     shard: Subset[Any] = Subset(cast("Dataset[Any]", dataset), indices[info.rank :: info.world_size])
     loader = DataLoader(shard, batch_size=batch_size, shuffle=False, num_workers=workers, collate_fn=collate_rgs)
-    ours, reference = RgsScores(), RgsScores(reference_angle_test=True)
+    if metric not in METRICS:
+        raise OgrgError(f"unknown --metric '{metric}'; choose one of {', '.join(METRICS)}")
+    make_scores = CrogScores if metric == "crog" else RgsScores
+    ours, reference = make_scores(), RgsScores(reference_angle_test=True)
     per_sample: list[dict] = []
     bar = None
     if progress and info.is_main:
@@ -306,10 +324,11 @@ def evaluate_model(model, config, ocid: OcidVlg, *, batch_size: int = 8, workers
             for j in range(len(batch["index"])):
                 mask, grasps = predict_sample({k: v[j] for k, v in out.items()}, batch["frame_size"][j],
                                               config.image_size, config.width_scale_px, config.mask_threshold,
-                                              peak_threshold=peak_threshold)
+                                              peak_threshold=peak_threshold, metric=metric)
                 rects = [r for r, _ in grasps]
                 ours.add(mask, batch["gt_mask"][j], rects, batch["gt_grasps"][j])
-                reference.add(mask, batch["gt_mask"][j], rects, batch["gt_grasps"][j])
+                if metric == "paper":
+                    reference.add(mask, batch["gt_mask"][j], rects, batch["gt_grasps"][j])
                 if keep_per_sample:
                     per_sample.append({"index": int(batch["index"][j]), "iou": ours.ious[-1], "j1": ours.j1[-1],
                                        "j_any": ours.j_any[-1], "sentence": ocid.sentence(int(batch["index"][j]))})
@@ -322,18 +341,18 @@ def evaluate_model(model, config, ocid: OcidVlg, *, batch_size: int = 8, workers
 
         gathered: list = [None] * info.world_size
         dist.all_gather_object(gathered, (ours, reference, per_sample))
-        ours, reference, per_sample = RgsScores(), RgsScores(reference_angle_test=True), []
+        ours, reference, per_sample = make_scores(), RgsScores(reference_angle_test=True), []
         for o, r, p in gathered:
             ours.merge(o)
             reference.merge(r)
             per_sample += p
-    return ours.summary(), reference.summary(), per_sample
+    return ours.summary(), reference.summary() if metric == "paper" else {}, per_sample
 
 
 def eval_rgs(checkpoint: str | Path, data_root: str | Path, *, split: str = "test", version: str = "multiple",
              batch_size: int = 8, workers: int = 0, device=None, limit: int | None = None,
              progress: bool = True, keep_per_sample: bool = False,
-             peak_threshold: float = PEAK_THRESHOLD) -> RgsEvalReport:
+             peak_threshold: float = PEAK_THRESHOLD, metric: str = "paper") -> RgsEvalReport:
     """mIoU, oIoU, J@1 and J@Any of an RGS checkpoint on a split of an OCID-VLG-layout data set."""
     from ogrg_robot.model.checkpoint import load_ogrg
 
@@ -346,8 +365,9 @@ def eval_rgs(checkpoint: str | Path, data_root: str | Path, *, split: str = "tes
         raise OgrgError(f"the {split} split of {data_root} (version {version}) has no expressions; pick another --split")
     scores, reference, per_sample = evaluate_model(model, config, ocid, batch_size=batch_size, workers=workers,
                                                    device=device, limit=limit, progress=progress,
-                                                   keep_per_sample=keep_per_sample, peak_threshold=peak_threshold)
-    return RgsEvalReport(scores, reference, split, version, str(checkpoint), per_sample)
+                                                   keep_per_sample=keep_per_sample, peak_threshold=peak_threshold,
+                                                   metric=metric)
+    return RgsEvalReport(scores, reference, split, version, str(checkpoint), per_sample, metric)
 
 
 def rgs_table(rows: list[tuple[str, dict[str, float]]]) -> str:
