@@ -192,3 +192,25 @@ def test_a_failed_trial_counts_as_a_finished_one_and_the_list_shows_it(tmp_path)
     assert result.exit_code == 0, result.output
     (line,) = result.output.strip().splitlines()[1:]
     assert line.startswith(failed) and "  failed  " in line and "(no safe plan: unreachable)" in line
+
+
+def test_todays_figures_are_pinned(ledger):
+    """The table, the paired tests and the CSV of the hand-made ledger as they read today (scipy's Wilson and
+    binomial test since #21; the hand-written ones gave the same to 1e-12)."""
+    table = report.format_table(report.group_rates(ledger.rows()))
+    assert "ogrg    10   90.0  (9/10)  [59.6, 98.2]   80.0  (8/10)  [49.0, 94.3]" in table
+    assert "etrg    11   72.7  (8/11)  [43.4, 90.3]   30.0  (3/10)  [10.8, 60.3]" in table
+    assert report.compare_methods(ledger.rows(), "ogrg", "etrg", "grasp").p_value == pytest.approx(0.1796875)
+    assert report.compare_methods(ledger.rows(), "ogrg", "etrg", "grounding").p_value == pytest.approx(0.5)
+    assert report.wilson_interval(15, 15) == pytest.approx((0.7961, 1.0), abs=1e-4)
+
+
+def test_the_list_exports_every_trial_as_csv(ledger, tmp_path):
+    out = tmp_path / "trials.csv"
+    result = CliRunner().invoke(app, ["list", "--csv", str(out), "--data-dir", str(ledger.path.parent)])
+    assert result.exit_code == 0 and "23 trials written" in result.output, result.output
+    rows = list(csv.DictReader(out.open()))
+    assert len(rows) == 23 and rows[0]["id"] == ledger.rows()[0]["id"]  # oldest first
+    ogrg_done = [r for r in rows if r["method"] == "ogrg" and r["status"] == "done"]
+    assert sum(r["grasp_success"] == "1" for r in ogrg_done) == 8 and len(ogrg_done) == 10
+    assert {r["status"] for r in rows} == {"done", "aborted"} and "session_id" in rows[0]

@@ -80,15 +80,29 @@ def list_trials(
     status: Optional[str] = typer.Option(None, help="Only running, done, failed or aborted trials."),
     method: Optional[str] = typer.Option(None, help="Only trials of this method."),
     rig: Optional[str] = typer.Option(None, help="Only trials on this rig."),
+    session: Optional[str] = typer.Option(None, "--session", help="Only the trials of this session (its id)."),
+    csv_file: Optional[Path] = typer.Option(None, "--csv", help="Write every matching trial (all columns, oldest "
+                                                                "first, --limit ignored) to this CSV file."),
     data_dir: Optional[Path] = DataDir,
 ) -> None:
-    """Recent trials, newest first."""
+    """Recent trials, newest first; or all of them as CSV, one row per trial."""
     from trials.ledger import STATUSES
 
     if status is not None and status not in STATUSES:
         raise OgrgError(f"--status takes one of {', '.join(STATUSES)}, not {status!r}")
     filters = {k: v for k, v in {"status": status, "method": method, "rig": rig}.items() if v is not None}
-    rows = _ledger(data_dir).rows(limit=limit, newest_first=True, **filters)
+    ledger = _ledger(data_dir)
+    if session:
+        from trials.sessions import SessionBook
+
+        filters["session_id"] = SessionBook(ledger).get(session)["id"]
+    if csv_file is not None:
+        from trials.export import write_csv
+
+        written = write_csv(ledger.rows(**filters), csv_file)
+        typer.echo(f"{written} trials written to {csv_file}")
+        return
+    rows = ledger.rows(limit=limit, newest_first=True, **filters)
     if not rows:
         typer.echo("no trials yet: run `ogrg trial --instruction ...`")
         return

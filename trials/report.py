@@ -11,7 +11,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 from collections import defaultdict
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -19,7 +18,7 @@ from typing import Iterable, Sequence
 
 from trials.ledger import FINISHED
 
-Z_95 = 1.959963984540054  # two-sided 95 % normal quantile
+CONFIDENCE = 0.95  # of the intervals
 ALPHA = 0.05
 
 # --by choice -> ledger column
@@ -28,24 +27,23 @@ GROUP_COLUMNS = {"method": "method", "kind": "instruction_kind", "rig": "rig", "
 OUTCOMES = {"grounding": "grounding_correct", "grasp": "grasp_success"}
 
 
-def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion; (0, 1) when there are no trials."""
+def wilson_interval(successes: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (scipy's); (0, 1) when there are no trials."""
     if n == 0:
         return 0.0, 1.0
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return max(0.0, centre - half), min(1.0, centre + half)
+    from scipy.stats import binomtest  # scipy is slow to import: only when a rate is asked for
+
+    ci = binomtest(successes, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return max(0.0, float(ci.low)), min(1.0, float(ci.high))
 
 
 def mcnemar_exact(b: int, c: int) -> float:
-    """Two-sided exact McNemar p: P(a result at least as lopsided as b vs c) under Binomial(b+c, 1/2)."""
-    n = b + c
-    if n == 0:
+    """Two-sided exact McNemar p: a two-sided binomial test of b successes in b + c discordant pairs at 1/2."""
+    if b + c == 0:
         return 1.0
-    tail = sum(math.comb(n, i) for i in range(min(b, c) + 1)) / 2**n
-    return min(1.0, 2 * tail)
+    from scipy.stats import binomtest
+
+    return min(1.0, float(binomtest(b, b + c, 0.5).pvalue))
 
 
 @dataclass(frozen=True)
