@@ -27,16 +27,24 @@ $OGRG train --task rga --data runs/data/train-rand --data runs/data/train-spatia
   --batch-size 8 --lr 2.5e-4 --image-size 160 --threads 2 --freeze-text
 $OGRG model export runs/train/rand-rga runs/export/rand-rga.safetensors --mask-threshold 0.4
 
-# The MGN: from the shipped one, on the randomized scenes' grasp attempts and the clean ones.
-resume=$([ -f runs/train/rand-mgn/checkpoint/trainer_state.json ] && echo --resume || true)
+# The MGN: from the shipped one, on the randomized scenes' grasp attempts and the clean ones. 1200 steps
+# (400 grasped 81.6% of the shifted validation cases below, 1200 83.6%, with the same grounder).
+resume=$([ -f runs/train/rand-mgn-1200/checkpoint/trainer_state.json ] && echo --resume || true)
 $OGRG train --task mgn --data runs/data/train-rand --data runs/data/train-grasps-v2 --preset tiny \
-  --out runs/train/rand-mgn --init ogrg_robot/weights/mgn-tiny.safetensors $resume --steps 400 --batch-size 32 \
-  --lr 5e-4 --threads 2 --export runs/export/rand-mgn.safetensors
+  --out runs/train/rand-mgn-1200 --init ogrg_robot/weights/mgn-tiny.safetensors $resume --steps 1200 --batch-size 32 \
+  --lr 5e-4 --threads 2 --export runs/export/rand-mgn-1200.safetensors
 
 # Validation (seed 2000, never the test seed 4242): the shifted domain and the clean protocol, 300 cases each.
-V="$OGRG eval --protocol paper --cases 300 --seed 2000 --checkpoint runs/export/rand-rga.safetensors \
-  --mgn-checkpoint runs/export/rand-mgn.safetensors"
-[ -f runs/val/rand-shifted.json ] || { mkdir -p runs/val; $V --domain shifted --json runs/val/rand-shifted.json; }
-[ -f runs/val/rand-clean.json ] || $V --json runs/val/rand-clean.json
-# To ship: cp runs/export/rand-rga.{safetensors,json} and rand-mgn.{safetensors,json} over
-# ogrg_robot/weights/ogrg-tiny-rga.* and mgn-tiny.*
+mkdir -p runs/val
+V="$OGRG eval --protocol paper --cases 300 --seed 2000 --checkpoint runs/export/rand-rga.safetensors"
+[ -f runs/val/rand-shifted.json ] || \
+  $V --mgn-checkpoint runs/export/rand-mgn.safetensors --domain shifted --json runs/val/rand-shifted.json
+[ -f runs/val/rand-mgn1200-shifted.json ] || \
+  $V --mgn-checkpoint runs/export/rand-mgn-1200.safetensors --domain shifted --json runs/val/rand-mgn1200-shifted.json
+[ -f runs/val/rand-clean.json ] || \
+  $V --mgn-checkpoint runs/export/rand-mgn.safetensors --json runs/val/rand-clean.json
+# Shipped (the commit after cfce53f):
+#   cp runs/export/rand-rga.safetensors ogrg_robot/weights/ogrg-tiny-rga.safetensors
+#   cp runs/export/rand-rga.json ogrg_robot/weights/ogrg-tiny-rga.json
+#   cp runs/export/rand-mgn-1200.safetensors ogrg_robot/weights/mgn-tiny.safetensors
+#   cp runs/export/rand-mgn-1200.json ogrg_robot/weights/mgn-tiny.json
