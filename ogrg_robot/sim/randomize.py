@@ -1,4 +1,4 @@
-"""Domain randomization of the simulated camera: where it stands, its lens, the light and its noise.
+"""Domain randomization of the simulated camera and scene: pose, lens, light, noise and clutter.
 
 A ``Domain`` is one draw: a camera pose, intrinsics, lighting, depth/RGB noise and clutter. ``sample_domain``
 draws it from ``DomainRanges`` for a seed (a tuple of ints, e.g. (data set seed, scene index)), each
