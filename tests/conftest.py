@@ -32,3 +32,18 @@ def modbus():
 
     with ModbusServer() as server:
         yield server
+
+
+@pytest.fixture(scope="module")
+def kin():
+    """The Panda's kinematics (Pinocchio), built once per test module."""
+    from ogrg_robot.motion.kinematics import ArmKinematics
+
+    return ArmKinematics()
+
+
+@pytest.fixture(scope="module")
+def limits():
+    from ogrg_robot.motion.limits import limits_for
+
+    return limits_for("panda")

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
+from test_motion_pick import grasp_at
 
-from ogrg_robot.grasp.pose import top_down_pose
 from ogrg_robot.motion.collision import HeldBox
 from ogrg_robot.motion.geometry import FRANKA_HAND, Obstacle, Tool
 from ogrg_robot.motion.kinematics import ArmKinematics
@@ -20,20 +19,6 @@ FOREARM = ("panda_link4", "panda_link5")
 CAMERA_STAND = Obstacle("camera_stand", "cylinder", (0.35, 0.30, 0.5), radius=0.025, length=1.0)
 # An elbow folded onto the upper arm, with the tool point inside the workspace: link 2 touches link 5.
 FOLDED = np.array([0.0, -0.785, 1.434, -2.895, -1.53, 1.571, 0.785])
-
-
-@pytest.fixture(scope="module")
-def kin() -> ArmKinematics:
-    return ArmKinematics()
-
-
-@pytest.fixture(scope="module")
-def limits():
-    return limits_for("panda")
-
-
-def grasp_at(x, y, z, angle=np.pi / 2):
-    return top_down_pose(np.array([x, y, z]), np.array([np.cos(angle), np.sin(angle), 0.0]))
 
 
 def plan(kin, limits, T, obstacles=(), workspace=Workspace(), **kwargs):

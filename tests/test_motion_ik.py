@@ -14,21 +14,10 @@ from ogrg_robot.motion.kinematics import (
     ArmKinematics,
     pose_error,
 )
-from ogrg_robot.motion.limits import limits_for
 from ogrg_robot.rig import PANDA_HOME_Q
 from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
 
 HOME = np.array(PANDA_HOME_Q)
-
-
-@pytest.fixture(scope="module")
-def kin() -> ArmKinematics:
-    return ArmKinematics()
-
-
-@pytest.fixture(scope="module")
-def limits():
-    return limits_for("panda")
 
 
 def test_model_has_seven_arm_joints_and_two_fixed_fingers(kin):

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from ogrg_robot.grasp.pose import top_down_pose
-from ogrg_robot.motion.kinematics import IK_POSITION_TOL, IK_ROTATION_TOL, ArmKinematics, pose_error
-from ogrg_robot.motion.limits import limits_for
+from ogrg_robot.motion.kinematics import IK_POSITION_TOL, IK_ROTATION_TOL, pose_error
 from ogrg_robot.motion.pick import GripperCommand, Move, PickPlan, PlanFailure, Verify, plan_pick
 from ogrg_robot.rig import PANDA_HOME_Q, Workspace
 
@@ -24,16 +23,6 @@ EXPECTED_STEPS = [
     (GripperCommand, "release"),
     (Move, "home"),
 ]
-
-
-@pytest.fixture(scope="module")
-def kin() -> ArmKinematics:
-    return ArmKinematics()
-
-
-@pytest.fixture(scope="module")
-def limits():
-    return limits_for("panda")
 
 
 def grasp_at(x, y, z, angle=np.pi / 2):
