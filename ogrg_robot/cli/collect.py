@@ -32,9 +32,13 @@ def collect(
              "drawn from the training ranges of ogrg_robot/sim/randomize.py; frames stored re-drawn as the "
              "canonical view) or shifted (drawn beyond them: test scenes for `ogrg eval --protocol grounding`; "
              "`ogrg train` refuses them).")] = "clean",
+    objects: Annotated[str, typer.Option(
+        help="The objects' look, drawn per scene (ranges in ogrg_robot/sim/randomize.py): none (the catalog "
+             "primitives), all, or names from meshes, colour-jitter, scale, object-textures, table-texture "
+             "(comma-separated).")] = "none",
 ) -> None:
     """Collect simulated visual-language-grasp triplets for RGA training and evaluation."""
-    from ogrg_robot.sim.collect import CollectConfig, parse_shard
+    from ogrg_robot.sim.collect import CollectConfig, object_factors, parse_shard
     from ogrg_robot.sim.collect import collect as run_collect
 
     if domain not in ("clean", "training", "shifted"):
@@ -44,9 +48,11 @@ def collect(
     for name, share in (("protocol-share", protocol_share), ("repeated-target-share", repeated_target_share)):
         if not 0.0 <= share <= 1.0:
             raise OgrgError(f"--{name} is a fraction from 0 to 1, got {share}")
+    object_factors(objects)  # a bad name fails here, before any worker starts
     config = CollectConfig(out_dir=out, scenes=scenes, seed=seed, grasps_per_scene=grasps_per_scene,
                            backgrounds=backgrounds, workers=workers, shard=parse_shard(shard),
                            instructions_per_kind=instructions_per_kind, protocol_share=protocol_share,
-                           repeated_target_share=repeated_target_share, domain=domain)
+                           repeated_target_share=repeated_target_share, domain=domain,
+                           objects=objects)
     written = run_collect(config)
     typer.echo(f"wrote {written} scenes to {out}")

@@ -13,7 +13,7 @@ import os
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,6 +21,9 @@ from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.perception import SceneObject
 from ogrg_robot.sim.spec import Clutter, SceneSpec
+
+if TYPE_CHECKING:
+    from ogrg_robot.sim.randomize import Factors, ObjectLooks
 
 N_ROTATIONS = 6  # the paper's MGN: 6 orientations, 30 degrees apart
 KINDS = ("abs", "rel", "attr_cls", "attr_base")
@@ -50,6 +53,27 @@ class CollectConfig:
     # pose, lens, light and noise drawn from it (seeded by the scene), the frame stored as the canonical view
     # re-draws it, which is what the models see at inference.
     domain: str = "clean"
+    # The objects' look (sim.randomize's object factors), drawn per scene from the domain's ranges (the training
+    # ones for a clean camera): "none" (the catalog primitives, as before), "all", or names from
+    # sim.randomize.OBJECT_FACTORS, comma-separated ("meshes,scale").
+    objects: str = "none"
+
+
+def object_factors(text: str) -> tuple[str, ...]:
+    """The object factors that ``--objects text`` turns on."""
+    from ogrg_robot.sim.randomize import OBJECT_FACTORS
+
+    text = text.strip()
+    if text == "none":
+        return ()
+    if text == "all":
+        return OBJECT_FACTORS
+    chosen = tuple(n.strip().replace("-", "_") for n in text.split(",") if n.strip())
+    unknown = [n for n in chosen if n not in OBJECT_FACTORS]
+    if unknown or not chosen:
+        raise OgrgError(f"--objects '{text}': name factors from {', '.join(OBJECT_FACTORS)} (comma-separated), "
+                        "or all, or none")
+    return chosen
 
 
 def parse_shard(text: str) -> tuple[int, int]:
@@ -162,6 +186,12 @@ class SceneCollector:
 
         self.view = CanonicalView.look_down()
         self._clutter: tuple[Clutter, ...] = ()  # the scene's, in a randomized domain
+        self._object_factors = object_factors(cfg.objects)
+
+    def _factors(self) -> Factors:
+        from ogrg_robot.sim.randomize import Factors
+
+        return Factors(**{name: True for name in self._object_factors})
 
     def write(self, index: int) -> Path:
         data = self.collect_scene(index)
@@ -178,7 +208,11 @@ class SceneCollector:
         rng = np.random.default_rng([self.cfg.seed, index])
         spec = sample_spec(self.cfg, rng)
         if self.cfg.domain != "clean":
-            self._randomize_camera(index)
+            spec = self._randomize_camera(index).restyle(spec)
+        elif self._object_factors:
+            from ogrg_robot.sim.randomize import TRAINING, sample_looks
+
+            spec = sample_looks((self.cfg.seed, index), TRAINING, self._factors()).restyle(spec)
         frame, objects = self._load(spec)
         counts = Counter(o.name for o in objects)
         repeated = [o.instance_id for o in objects if counts[o.name] > 1]
@@ -208,6 +242,11 @@ class SceneCollector:
         for g in grasps:
             g[4] = canonical[int(g[4])]
         objects = [SceneObject(canonical[o.instance_id], o.name, o.position) for o in objects]
+        looks = {}
+        if self._object_factors:  # how each object looked (only then: other files stay as they were)
+            looks = {"object_factors": np.array(json.dumps(list(self._object_factors))),
+                     "object_looks": np.array(json.dumps([{"scale": p.scale, "rgb": p.rgb, "texture": p.texture,
+                                                           "mesh": p.mesh} for p in spec.objects]))}
         return {
             "rgb": frame.rgb,
             "depth": frame.depth.astype(np.float32),
@@ -220,6 +259,7 @@ class SceneCollector:
             "grasps": np.array(grasps, dtype=np.float32).reshape(-1, 5),  # u, v, rotation, label, target
             "background": np.int32(spec.background),
             "domain": np.array(self.cfg.domain),  # training refuses "shifted" scenes: they are for tests only
+            **looks,
         }
 
     def _load(self, spec: SceneSpec) -> tuple[RGBDFrame, list[SceneObject]]:
@@ -234,16 +274,19 @@ class SceneCollector:
             frame = self.view.apply(frame)
         return frame, self.world.objects()
 
-    def _randomize_camera(self, index: int) -> None:
+    def _randomize_camera(self, index: int) -> ObjectLooks:
+        """Put the camera in scene ``index``'s domain; returns the domain's object factors (for the scene)."""
         from ogrg_robot.sim.camera import SimCamera
         from ogrg_robot.sim.randomize import RANGES, apply_domain, sample_domain
 
         camera = self.rig.camera
         assert isinstance(camera, SimCamera)  # the simulated rig's
-        domain = sample_domain((self.cfg.seed, index), RANGES[self.cfg.domain], size=(640, 480))
+        domain = sample_domain((self.cfg.seed, index), RANGES[self.cfg.domain], self._factors(), size=(640, 480))
         apply_domain(camera, domain)
         camera.reseed((self.cfg.seed, index))  # the noise of scene ``index``, whichever worker draws it
         self._clutter = domain.clutter
+        assert domain.looks is not None  # sample_domain always draws them
+        return domain.looks
 
     def _grasp_attempts(self, spec: SceneSpec, frame: RGBDFrame, objects: list[SceneObject],
                         rng: np.random.Generator) -> list[list[float]]:

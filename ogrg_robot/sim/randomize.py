@@ -1,4 +1,5 @@
-"""Domain randomization of the simulated camera and scene: pose, lens, light, noise and clutter.
+"""Domain randomization of the simulated camera and scene: pose, lens, light, noise and clutter, and the
+objects' look: meshes, colour, scale, textures, and the table's texture.
 
 A ``Domain`` is one draw: a camera pose, intrinsics, lighting, depth/RGB noise and clutter. ``sample_domain``
 draws it from ``DomainRanges`` for a seed (a tuple of ints, e.g. (data set seed, scene index)), each
@@ -8,6 +9,24 @@ function of its seed, and switching a factor off (``Factors``) changes no other 
 Two sets of ranges: ``TRAINING`` (what collection samples) and ``SHIFTED`` (what the shifted
 benchmark samples: beyond every training range, so a model is measured on conditions it never saw).
 Every pose keeps the workspace in view (``sees_workspace``).
+
+Object factors (``Factors``: ``meshes``, ``colour_jitter``, ``scale``, ``object_textures``, ``table_texture``)
+are off unless named, so every draw made before they existed is unchanged; they come from generators of
+their own (``default_rng([*seed, 7100])`` for the table, ``[*seed, 7101 + k, i]`` for object ``i``), and a
+``Domain``'s ``looks.restyle(spec)`` applies them to a scene before it is built:
+
+- meshes: every object is its look-alike mesh (ogrg_robot.sim.meshes) instead of its primitive.
+- colour_jitter: hue, saturation and value each moved uniformly within +-``colour_jitter`` (0.03 of a turn,
+  0.2, 0.15; white, gray and black gain at most a quarter of the saturation), drawn again until the colour is still nearest its own name (CIE L*a*b*, ``catalog.nearest_colour``)
+  by a margin (its own at most ``NAME_MARGIN`` of the next nearest) and under the darkest object texture
+  (``textures.OBJECT_TEXTURE_MEAN``); the catalog colour after ``COLOUR_TRIES``.
+- scale: uniform in ``scale`` (0.85 to 1.15) in 1 % steps, mass by the cube; capped so the narrow side stays
+  within ``MAX_GRASP_WIDTH`` (7.2 cm of the 8 cm opening), and no more than 1 where the grown object would come
+  within ``scenes.MIN_GAP / 2`` of a neighbour (the layout was made for scale 1).
+- object_textures: each object, with probability ``texture_share`` (0.5), wears a grey label or pattern
+  (ogrg_robot.sim.textures.object_texture_path) drawn from ``object_textures`` (0..499; shifted: 500..599).
+- table_texture: the table wears texture ``table_textures`` (100..399; shifted: 400..449) instead of the
+  scene's background: more tables than the 20 training backgrounds, none of the held-out ones (20..29).
 """
 
 from __future__ import annotations
@@ -20,7 +39,7 @@ import numpy as np
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import CameraIntrinsics
 from ogrg_robot.sim.camera import Lighting, SimCamera, intrinsics_from_fov, look_at_pose, sees_workspace
-from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y, Clutter
+from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y, Clutter, SceneSpec
 
 CENTRE = (0.55, 0.0, 0.0)  # the workspace centre on the table, which every camera looks towards
 
@@ -45,6 +64,12 @@ class DomainRanges:
     clutter: tuple[int, int] = (0, 0)  # objects no instruction names, dropped among the scene's
     clutter_meshes: tuple[int, int] = (0, 800)  # which of pybullet_data's random meshes (first, last + 1)
     clutter_size_m: tuple[float, float] = (0.03, 0.06)  # their longest side
+    # Object factors (off unless Factors names them; see the module docstring).
+    colour_jitter: tuple[float, float, float] = (0.03, 0.2, 0.15)  # max |change| of hue (turns), sat., value
+    scale: tuple[float, float] = (0.85, 1.15)
+    texture_share: float = 0.5  # of the objects wearing a texture
+    object_textures: tuple[int, int] = (0, 500)  # object texture indices (first, last + 1)
+    table_textures: tuple[int, int] = (100, 400)  # table texture indices (first, last + 1)
 
 
 TRAINING = DomainRanges(
@@ -58,7 +83,7 @@ SHIFTED = DomainRanges(
     distance_m=(0.95, 1.05), tilt_deg=(30.0, 38.0), yaw_deg=(-180.0, 180.0), aim_offset_m=0.04,
     vfov_deg=(46.0, 52.0), principal_offset_px=12.0, ambient=(0.3, 0.45), diffuse=(0.5, 0.65),
     specular=(0.2, 0.3), light_tint=0.3, depth_noise_m=(0.003, 0.005), rgb_noise=(4.0, 8.0), blur_px=(0.8, 1.2),
-    clutter=(2, 4), clutter_meshes=(800, 1000),
+    clutter=(2, 4), clutter_meshes=(800, 1000), object_textures=(500, 600), table_textures=(400, 450),
 )
 RANGES = {"training": TRAINING, "shifted": SHIFTED}
 
@@ -73,10 +98,17 @@ class Factors:
     depth_noise: bool = True
     rgb_noise: bool = True  # and blur
     clutter: bool = True
+    # The objects' look: off unless named (see the module docstring).
+    meshes: bool = False
+    colour_jitter: bool = False
+    scale: bool = False
+    object_textures: bool = False
+    table_texture: bool = False
 
     @classmethod
     def only(cls, names: str) -> Factors:
-        """The factors named in ``names`` ("pose,lighting"; "all": every one) vary, the others do not."""
+        """The factors named in ``names`` ("pose,lighting"; "all": every camera and clutter factor, the
+        ones on by default) vary, the others do not."""
         every = [f.name for f in fields(cls)]
         if names.strip() == "all":
             return cls()
@@ -99,6 +131,7 @@ class Domain:
     blur_px: float
     clutter: tuple[Clutter, ...] = ()  # dropped by the world (SimWorld.add_clutter), not by the camera
     summary: dict[str, float] = field(default_factory=dict, compare=False)
+    looks: ObjectLooks | None = None  # the object factors: ``looks.restyle(spec)`` before the scene is built
 
 
 def sample_domain(seed: tuple[int, ...], ranges: DomainRanges = TRAINING, factors: Factors = Factors(),
@@ -131,7 +164,109 @@ def sample_domain(seed: tuple[int, ...], ranges: DomainRanges = TRAINING, factor
     blur = float(noise_rng.uniform(*ranges.blur_px)) if factors.rgb_noise else 0.0
     clutter = _sample_clutter(clutter_rng, ranges) if factors.clutter else ()
     summary.update(depth_noise_m=depth_noise, rgb_noise=rgb_noise, blur_px=blur, clutter=len(clutter))
-    return Domain(T, k, lighting, depth_noise, rgb_noise, blur, clutter, summary)
+    return Domain(T, k, lighting, depth_noise, rgb_noise, blur, clutter, summary,
+                  looks=sample_looks(seed, ranges, factors))
+
+
+OBJECT_FACTORS = ("meshes", "colour_jitter", "scale", "object_textures", "table_texture")
+NAME_MARGIN = 0.7  # a jittered colour's distance to its own name, at most this share of the next nearest's
+COLOUR_TRIES = 20
+MAX_GRASP_WIDTH = 0.072  # m: an object's narrow side at most, scaled (the Panda opens 8 cm)
+
+
+@dataclass(frozen=True)
+class ObjectLooks:
+    """The object factors of one draw. Per-object values are drawn when applied to a scene (they depend on
+    its objects), from each object's own generators: a scene's look is a pure function of the seed."""
+
+    seed: tuple[int, ...]
+    ranges: DomainRanges
+    factors: Factors
+    table_texture: int | None  # None: the scene's own background
+
+    @property
+    def active(self) -> bool:
+        return any(getattr(self.factors, n) for n in OBJECT_FACTORS)
+
+    def restyle(self, spec: SceneSpec) -> SceneSpec:
+        """``spec`` with the object factors applied (``spec`` itself when none is on)."""
+        if not self.active:
+            return spec
+        from ogrg_robot.sim import catalog
+
+        f, r = self.factors, self.ranges
+        objects = []
+        for i, placed in enumerate(spec.objects):
+            obj = catalog.get(placed.name)
+            colour_rng, scale_rng, texture_rng = (np.random.default_rng([*self.seed, 7101 + k, i]) for k in range(3))
+            rgb = jitter_colour(obj.colour, colour_rng, r.colour_jitter) if f.colour_jitter else None
+            scale = 1.0
+            if f.scale:
+                cap = MAX_GRASP_WIDTH / catalog.narrow_width(obj)
+                scale = min(round(float(scale_rng.uniform(*r.scale)), 2), math.floor(cap * 100) / 100)
+            texture = None
+            if f.object_textures and texture_rng.random() < r.texture_share:
+                texture = int(texture_rng.integers(*r.object_textures))
+            objects.append(replace(placed, scale=scale, rgb=rgb, texture=texture, mesh=f.meshes))
+        if f.scale:
+            objects = _keep_apart(objects, spec.drop_height > 0)
+        background = self.table_texture if self.table_texture is not None else spec.background
+        return replace(spec, objects=tuple(objects), background=background)
+
+
+def sample_looks(seed: tuple[int, ...], ranges: DomainRanges = TRAINING, factors: Factors = Factors()) -> ObjectLooks:
+    """The object factors for ``seed`` (see the module docstring); nothing is drawn for a factor that is off."""
+    table = None
+    if factors.table_texture:
+        table = int(np.random.default_rng([*seed, 7100]).integers(*ranges.table_textures))
+    return ObjectLooks(tuple(int(v) for v in seed), ranges, factors, table)
+
+
+def jitter_colour(name: str, rng: np.random.Generator,
+                  jitter: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Colour ``name`` moved in hue, saturation and value within ``jitter``, still nearest its own name."""
+    import colorsys
+
+    from ogrg_robot.sim import catalog
+    from ogrg_robot.sim.textures import OBJECT_TEXTURE_MEAN
+
+    h, s, v = colorsys.rgb_to_hsv(*catalog.COLOURS[name])
+    for _ in range(COLOUR_TRIES):
+        dh, ds, dv = (float(rng.uniform(-j, j)) for j in jitter)
+        if s < 0.1:
+            ds = abs(ds) * 0.25  # white, gray, black: a tinge at most, or they turn pastel
+        rgb = colorsys.hsv_to_rgb((h + dh) % 1.0, min(1.0, max(0.0, s + ds)), min(1.0, max(0.0, v + dv)))
+        d = catalog.colour_distances(rgb)
+        own = d.pop(name)
+        # Near its own name, and still nearest it under the darkest texture a scene may put on it.
+        shaded = tuple(OBJECT_TEXTURE_MEAN * c for c in rgb)
+        if own <= NAME_MARGIN * min(d.values()) and catalog.nearest_colour(shaded) == name:  # type: ignore[arg-type]
+            return (float(rgb[0]), float(rgb[1]), float(rgb[2]))
+    return catalog.COLOURS[name]
+
+
+def _keep_apart(objects: list, dropped: bool) -> list:
+    """Grown objects back to scale 1 where they would come closer to a neighbour than the layout allows."""
+    from ogrg_robot.sim import scenes
+
+    def shape(o):
+        f = scenes.footprint(o.name, dropped)
+        core = tuple((o.scale * x, o.scale * y) for x, y in f.core)
+        return scenes.Shape(core, o.scale * f.radius).moved(o.x, o.y, o.yaw)
+
+    changed = True
+    while changed:
+        changed = False
+        for i, a in enumerate(objects):
+            for j, b in enumerate(objects):
+                if j <= i or (a.scale <= 1.0 and b.scale <= 1.0):
+                    continue
+                base = scenes.shape_distance(shape(replace(a, scale=1.0)), shape(replace(b, scale=1.0)))
+                if scenes.shape_distance(shape(a), shape(b)) < min(scenes.MIN_GAP / 2, base):
+                    objects[i], objects[j] = replace(a, scale=min(a.scale, 1.0)), replace(b, scale=min(b.scale, 1.0))
+                    a = objects[i]
+                    changed = True
+    return objects
 
 
 def _sample_clutter(rng: np.random.Generator, ranges: DomainRanges) -> tuple[Clutter, ...]:

@@ -17,10 +17,24 @@ WORKSPACE_Y = (-0.18, 0.18)
 
 @dataclass(frozen=True)
 class PlacedObject:
+    """A catalog object's place, and how it looks: the defaults are the catalog primitive in its colour.
+
+    The look fields are drawn by ``ogrg_robot.sim.randomize`` (object factors, off by default).
+    """
+
     name: str  # catalog name
     x: float
     y: float
     yaw: float  # rad, about base z
+    scale: float = 1.0  # uniform, of the catalog size (and its mass by the cube)
+    rgb: tuple[float, float, float] | None = None  # None: the catalog colour
+    texture: int | None = None  # an object texture (ogrg_robot.sim.textures.object_texture_path); None: plain
+    mesh: bool = False  # the look-alike mesh of ogrg_robot.sim.meshes instead of the primitive
+
+    @property
+    def restyled(self) -> bool:
+        """Whether anything differs from the catalog primitive in its colour."""
+        return self.scale != 1.0 or self.rgb is not None or self.texture is not None or self.mesh
 
 
 @dataclass(frozen=True)

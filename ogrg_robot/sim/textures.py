@@ -171,3 +171,73 @@ _GENERATORS = {
     "tiles": _tiles,
     "speckle": _speckle,
 }
+
+
+# -- object textures: labels and patterns that keep an object's colour --------------------------------
+#
+# Grey images that the renderer multiplies by the object's colour: they change brightness only, never
+# hue, and stay bright (every pixel >= OBJECT_TEXTURE_MIN, mean >= OBJECT_TEXTURE_MEAN), so a red can with
+# a label is still a red can. Meshes map u around the object and v along its profile (ogrg_robot.sim.meshes):
+# a band in v is a label round a can or a box's sides.
+
+OBJECT_FAMILIES = ("label", "stripes", "dots", "bands", "grain")
+OBJECT_SIZE = 256
+OBJECT_TEXTURE_MIN = 0.55
+OBJECT_TEXTURE_MEAN = 0.8
+
+
+def object_family(index: int) -> str:
+    return OBJECT_FAMILIES[int(index) % len(OBJECT_FAMILIES)]
+
+
+def object_texture_image(index: int, size: int = OBJECT_SIZE) -> np.ndarray:
+    """The grey image (size x size x 3, uint8) of object texture ``index``."""
+    if index < 0:
+        raise ValueError(f"object texture index must be >= 0, got {index}")
+    rng = np.random.default_rng(20_000 + int(index))
+    x, y = _grid(size)
+    kind = object_family(index)
+    body = rng.uniform(0.82, 0.92)
+    img: np.ndarray = np.full((size, size), body, np.float32)
+    if kind == "label":  # a bright band with lines of dark marks, like print
+        lo = rng.uniform(0.3, 0.45)
+        hi = lo + rng.uniform(0.15, 0.3)
+        band = (y >= lo) & (y < hi)
+        img[band] = 1.0
+        rows = int(rng.integers(2, 5))
+        for r in range(rows):
+            y0 = lo + (hi - lo) * (r + 0.25) / rows
+            line = band & (y >= y0) & (y < y0 + (hi - lo) * 0.4 / rows)
+            marks = (np.floor(x * rng.uniform(20, 50)) % 3 != 0) & (rng.uniform(0, 1, size) < 0.8)[None, :]
+            img[line & marks] = rng.uniform(0.6, 0.7)
+        img[band & ((np.abs(y - lo) < 0.006) | (np.abs(y - hi) < 0.006))] = 0.65  # the label's edges
+    elif kind == "stripes":
+        n = int(rng.integers(4, 12))
+        img = np.where((x * n) % 1.0 < rng.uniform(0.3, 0.6), 1.0, body - 0.08).astype(np.float32)
+    elif kind == "dots":
+        n = int(rng.integers(6, 14))
+        fx, fy = (x * n) % 1.0 - 0.5, (y * n) % 1.0 - 0.5
+        img[np.hypot(fx, fy) < rng.uniform(0.15, 0.3)] = rng.uniform(0.6, 0.7)
+    elif kind == "bands":
+        for _ in range(int(rng.integers(1, 4))):
+            c, w = rng.uniform(0.1, 0.9), rng.uniform(0.02, 0.08)
+            img[np.abs(y - c) < w / 2] = rng.uniform(0.6, 1.0)
+    else:  # grain: a soft mottle
+        img = body - 0.1 + 0.2 * _fractal(rng, size, octaves=4, cells=int(rng.integers(3, 8)))
+    img = np.clip(img, OBJECT_TEXTURE_MIN, 1.0)
+    if img.mean() < OBJECT_TEXTURE_MEAN:  # never darker on the whole than the bound: lift it
+        img = np.clip(img + (OBJECT_TEXTURE_MEAN - img.mean()), OBJECT_TEXTURE_MIN, 1.0)
+    return np.repeat((img * 255.0 + 0.5).astype(np.uint8)[..., None], 3, axis=2)
+
+
+def object_texture_path(index: int) -> Path:
+    """The cached PNG of object texture ``index``, written on first use."""
+    path = cache_dir() / f"object_{int(index):04d}.png"
+    if not path.is_file():
+        import cv2
+
+        tmp = path.with_name(f".{path.stem}.{os.getpid()}.png")
+        if not cv2.imwrite(str(tmp), object_texture_image(index)):
+            raise OSError(f"could not write texture {tmp}")
+        os.replace(tmp, path)
+    return path

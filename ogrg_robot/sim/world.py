@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import weakref
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
 
@@ -24,7 +24,7 @@ from ogrg_robot.assets import panda_urdf_path
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.perception import SceneObject
 from ogrg_robot.sim import catalog
-from ogrg_robot.sim.spec import Clutter, SceneSpec
+from ogrg_robot.sim.spec import Clutter, PlacedObject, SceneSpec
 
 TIME_STEP = 1.0 / 240.0
 GRAVITY = -9.81
@@ -56,6 +56,9 @@ SETTLE_SPEED = 2e-3  # m/s and rad/s: below this every object counts as at rest
 class _Placed:
     body_id: int
     spec: catalog.CatalogObject
+    scale: float = 1.0
+    # A mesh body's collision hull vertices (object frame, scaled): its lowest point; None for a primitive.
+    points: np.ndarray | None = field(default=None, compare=False)
 
 
 class SimWorld:
@@ -79,6 +82,10 @@ class SimWorld:
         self._placed: list[_Placed] = []
         self._clutter: list[int] = []  # body ids of objects no instruction names (add_clutter)
         self._texture_ids: dict[int, int] = {}
+        self._object_texture_ids: dict[int, int] = {}
+        # Mesh shapes by (file, scale): pybullet keeps every shape made until the world closes, so a long
+        # collection reuses them (scales are drawn in 1 % steps).
+        self._mesh_shapes: dict[tuple[str, float], int] = {}
         self.background: int | None = None
 
         c = self.client
@@ -263,8 +270,11 @@ class SimWorld:
         rng = np.random.default_rng(spec.seed)
         for placed in spec.objects:
             obj = catalog.get(placed.name)
-            self._placed.append(_Placed(self._create_object(obj, placed.x, placed.y, placed.yaw,
-                                                            spec.drop_height, rng), obj))
+            if placed.restyled:
+                self._placed.append(self._create_restyled(obj, placed, spec.drop_height, rng))
+            else:
+                self._placed.append(_Placed(self._create_object(obj, placed.x, placed.y, placed.yaw,
+                                                                spec.drop_height, rng), obj))
         self.settle()
         return [pl.body_id for pl in self._placed]
 
@@ -355,6 +365,99 @@ class SimWorld:
         )
         return body
 
+    def _create_restyled(self, obj: catalog.CatalogObject, placed: PlacedObject, drop_height: float,
+                         rng: np.random.Generator) -> _Placed:
+        """``obj`` scaled, recoloured, textured or as its look-alike mesh (see PlacedObject); draws from
+        ``rng`` as ``_create_object`` does, so a scene drops the same whatever it looks like."""
+        from ogrg_robot.sim import meshes
+
+        p, c = self._p, self.client
+        s = float(placed.scale)
+        rgba = (*placed.rgb, 1.0) if placed.rgb is not None else obj.rgba
+        points = None
+        if placed.mesh:
+            mesh = meshes.object_mesh(obj)
+            col = self._mesh_shape(mesh.collision, s, collision=True)
+            vis = self._mesh_shape(mesh.visual, s, collision=False)
+            points = mesh.points * s
+            orn = p.getQuaternionFromEuler((0.0, 0.0, placed.yaw))  # built resting: yaw only
+        else:
+            col = self._primitive_collision(obj, s)
+            # A textured primitive needs texture coordinates: its own shape as a mesh.
+            vis = (self._mesh_shape(meshes.primitive_mesh(obj).visual, s, collision=False) if placed.texture
+                   is not None else self._primitive_visual(obj, s, rgba))
+            pitch = math.pi / 2 if obj.geometry == "capsule" else 0.0  # a capsule lies on its side
+            orn = p.getQuaternionFromEuler((0.0, pitch, placed.yaw))
+        z = s * obj.height / 2
+        if drop_height > 0:
+            z += drop_height
+            lying = obj.geometry == "capsule"
+            tilt = rng.uniform(-math.pi, math.pi, size=2) if not lying else rng.uniform(-0.5, 0.5, size=2)
+            extra = p.getQuaternionFromEuler((float(tilt[0]), float(tilt[1]), 0.0))
+            _, orn = p.multiplyTransforms((0, 0, 0), extra, (0, 0, 0), orn)
+            z += 0.5 * s * max(obj.size)
+        body = p.createMultiBody(
+            baseMass=obj.mass * s**3, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis,
+            basePosition=(placed.x, placed.y, z), baseOrientation=orn, physicsClientId=c,
+        )
+        p.changeDynamics(
+            body, -1, lateralFriction=LATERAL_FRICTION, spinningFriction=SPINNING_FRICTION,
+            rollingFriction=ROLLING_FRICTION, restitution=RESTITUTION, physicsClientId=c,
+        )
+        if placed.texture is not None:
+            p.changeVisualShape(body, -1, textureUniqueId=self._object_texture(placed.texture), rgbaColor=rgba,
+                                physicsClientId=c)
+        elif placed.mesh:
+            p.changeVisualShape(body, -1, rgbaColor=rgba, physicsClientId=c)
+        return _Placed(body, obj, s, points)
+
+    def _primitive_collision(self, obj: catalog.CatalogObject, s: float) -> int:
+        p, c = self._p, self.client
+        size = [s * v for v in obj.size]
+        if obj.geometry == "box":
+            return p.createCollisionShape(p.GEOM_BOX, halfExtents=[v / 2 for v in size], physicsClientId=c)
+        if obj.geometry == "cylinder":
+            return p.createCollisionShape(p.GEOM_CYLINDER, radius=size[0], height=size[1], physicsClientId=c)
+        if obj.geometry == "sphere":
+            return p.createCollisionShape(p.GEOM_SPHERE, radius=size[0], physicsClientId=c)
+        return p.createCollisionShape(p.GEOM_CAPSULE, radius=size[0], height=size[1], physicsClientId=c)
+
+    def _primitive_visual(self, obj: catalog.CatalogObject, s: float, rgba: Sequence[float]) -> int:
+        p, c = self._p, self.client
+        size = [s * v for v in obj.size]
+        if obj.geometry == "box":
+            return p.createVisualShape(p.GEOM_BOX, halfExtents=[v / 2 for v in size], rgbaColor=rgba,
+                                       physicsClientId=c)
+        if obj.geometry == "cylinder":
+            return p.createVisualShape(p.GEOM_CYLINDER, radius=size[0], length=size[1], rgbaColor=rgba,
+                                       physicsClientId=c)
+        if obj.geometry == "sphere":
+            return p.createVisualShape(p.GEOM_SPHERE, radius=size[0], rgbaColor=rgba, physicsClientId=c)
+        return p.createVisualShape(p.GEOM_CAPSULE, radius=size[0], length=size[1], rgbaColor=rgba,
+                                   physicsClientId=c)
+
+    def _mesh_shape(self, path: Path, scale: float, collision: bool) -> int:
+        key = (f"{'col' if collision else 'vis'}:{path}", round(scale, 4))
+        if key not in self._mesh_shapes:
+            p, c = self._p, self.client
+            make = p.createCollisionShape if collision else p.createVisualShape
+            shape = make(p.GEOM_MESH, fileName=str(path), meshScale=[scale] * 3, physicsClientId=c)
+            if shape < 0:
+                raise OgrgError(f"pybullet could not load the mesh {path}; delete it to rebuild it")
+            self._mesh_shapes[key] = shape
+        return self._mesh_shapes[key]
+
+    def _object_texture(self, index: int) -> int:
+        from ogrg_robot.sim import textures
+
+        if index not in self._object_texture_ids:
+            path = textures.object_texture_path(index)
+            tex = self._p.loadTexture(str(path), physicsClientId=self.client)
+            if tex < 0:
+                raise OgrgError(f"pybullet could not load the object texture {path}; delete it to regenerate")
+            self._object_texture_ids[index] = tex
+        return self._object_texture_ids[index]
+
     # -- ground truth (SceneTruth) -------------------------------------------------------
 
     def object_ids(self) -> list[int]:
@@ -383,16 +486,22 @@ class SimWorld:
         return T
 
     def lowest_point(self, instance_id: int) -> float:
-        """The z of the object's lowest point, exact for its primitive shape."""
-        obj = self.catalog_object(instance_id)
+        """The z of the object's lowest point, exact for its primitive shape (and a mesh's hull vertices)."""
+        placed = next((pl for pl in self._placed if pl.body_id == instance_id), None)
+        if placed is None:
+            raise OgrgError(f"no scene object has instance id {instance_id}; ids: {self.object_ids()}")
+        obj = placed.spec
         T = self.pose(instance_id)
         R, z0 = T[:3, :3], T[2, 3]
+        if placed.points is not None:
+            return float(z0 + (placed.points @ R[2, :]).min())
         axis_z = R[2, :]  # the z components of the object's local axes
+        size = obj.size if placed.scale == 1.0 else tuple(placed.scale * v for v in obj.size)
         if obj.geometry == "box":
-            return float(z0 - 0.5 * np.abs(axis_z) @ np.asarray(obj.size))
+            return float(z0 - 0.5 * np.abs(axis_z) @ np.asarray(size))
         if obj.geometry == "sphere":
-            return float(z0 - obj.size[0])
-        r, length = obj.size
+            return float(z0 - size[0])
+        r, length = size
         c = abs(axis_z[2])  # cos of the angle between the shape's axis and vertical
         if obj.geometry == "cylinder":
             return float(z0 - (0.5 * length * c + r * math.sqrt(max(0.0, 1 - c * c))))
