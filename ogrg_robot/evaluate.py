@@ -199,13 +199,20 @@ def _run_cases(seed: int, cases: list[Case], rig: SimRig, services: Services,
     for case in cases:
         on_case()
         rig.gripper.open()
-        world.start_case(case.spec, np.asarray(PANDA_HOME_Q))  # the same scene, whatever the last case left
+        drawn = None
+        spec = case.spec
         if domain != "clean":
+            from ogrg_robot.sim.randomize import RANGES, Factors, sample_domain
+
+            drawn = sample_domain((seed, case.index), RANGES[domain], factors or Factors(), size=(640, 480))
+            if drawn.looks is not None:  # the object factors (--vary meshes, ...): restyled before it is built
+                spec = drawn.looks.restyle(spec)
+        world.start_case(spec, np.asarray(PANDA_HOME_Q))  # the same scene, whatever the last case left
+        if drawn is not None:
             from ogrg_robot.sim.camera import SimCamera
-            from ogrg_robot.sim.randomize import RANGES, Factors, apply_domain, sample_domain
+            from ogrg_robot.sim.randomize import apply_domain
 
             assert isinstance(rig.camera, SimCamera)  # a simulated rig's camera
-            drawn = sample_domain((seed, case.index), RANGES[domain], factors or Factors(), size=(640, 480))
             apply_domain(rig.camera, drawn)
             if drawn.clutter:
                 world.add_clutter(drawn.clutter)
@@ -335,3 +342,138 @@ def grounding_table(rows: dict[str, dict[str, float]]) -> str:
     for method, scores in rows.items():
         lines.append(f"{method:<24}" + "".join(f"{scores.get(c, float('nan')):>11.2f}" for c in cols))
     return "\n".join(lines)
+
+
+# --- the held-out phrasing set (#19): instructions written as people talk ------------------------
+
+PHRASINGS = Path(__file__).parent / "data" / "phrasings.json"
+
+
+@dataclass(frozen=True)
+class Phrasing:
+    """One instruction of the phrasing set on its scene; ``target``: its index among the scene's objects."""
+
+    index: int
+    scene: str
+    family: str
+    text: str
+    spec: SceneSpec
+    target: int
+
+
+def phrasing_spec(scene: dict) -> SceneSpec:
+    """A phrasing-set scene's objects where they were placed (its ``made_by`` says how they were drawn)."""
+    from ogrg_robot.sim.spec import PlacedObject, SceneSpec
+
+    objects = tuple(PlacedObject(o["name"], o["x"], o["y"], o["yaw"]) for o in scene["objects"])
+    return SceneSpec(objects, background=int(scene.get("background", 0)), tags={"generator": "phrasings"})
+
+
+def phrasing_cases(path: Path = PHRASINGS, limit: int | None = None) -> list[Phrasing]:
+    """The set's instructions in file order (the first ``limit``), each target resolved by ``ogrg_robot.reference``
+    (never by the language package the grounders use)."""
+    from ogrg_robot import reference
+
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise OgrgError(f"cannot read the phrasing set {path}: {exc}; give a file like {PHRASINGS}") from exc
+    out: list[Phrasing] = []
+    for scene in data["scenes"]:
+        spec = phrasing_spec(scene)
+        placed = [reference.Placed(o.name, o.x, o.y) for o in spec.objects]
+        for ins in scene["instructions"]:
+            t = ins["target"]
+            try:
+                target = reference.target_index(placed, t["name"], t.get("side"), t.get("rank"), t.get("sector"),
+                                                t.get("of"))
+            except reference.Unclear as exc:
+                raise OgrgError(f"phrasing set {path}, scene {scene['id']}: the target of '{ins['text']}' is "
+                                f"unclear ({exc}); describe it by side and rank or by a sector") from exc
+            out.append(Phrasing(len(out), scene["id"], ins["family"], ins["text"], spec, target))
+    return out[:limit] if limit else out
+
+
+def eval_phrasings(make_services: MakeServices, path: Path = PHRASINGS, cases: int | None = None,
+                   progress: bool = True, workers: int = 1, rig_config: RigConfig | None = None) -> GraspReport:
+    """Each instruction of the phrasing set once on its scene: grounded (the mask covers the intended object most)
+    and grasped (the intended object lifted), per phrasing family. A refused instruction is neither; its reason is
+    kept. ``workers``, ``rig_config``: as ``eval_grasp``'s."""
+    from tqdm import tqdm
+
+    if workers < 1:
+        raise OgrgError(f"--workers {workers}: give 1 or more worker processes")
+    all_cases = phrasing_cases(path, cases)
+    bar = tqdm(total=len(all_cases), desc="eval phrasings", unit="case", disable=not progress)
+    by_index: dict[int, CaseResult] = {}
+    if workers == 1 or len(all_cases) <= 10:
+        rig = open_eval_rig(rig_config)
+        try:
+            method, by_index = _run_phrasings(all_cases, rig, make_services(rig), on_case=lambda: bar.update(1))
+        finally:
+            rig.close()
+    else:
+        import multiprocessing
+
+        chunks = [all_cases[i : i + 10] for i in range(0, len(all_cases), 10)]
+        init_args = (make_services, 0, workers, rig_config, "clean", None)
+        with multiprocessing.get_context("spawn").Pool(workers, _init_case_worker, init_args) as pool:
+            for chunk, (method, done) in zip(chunks, pool.imap(_run_phrasing_chunk_in_worker, chunks)):
+                by_index.update(done)
+                bar.update(len(chunk))
+    bar.close()
+    report = GraspReport("phrasings", method)
+    report.results = [by_index[i] for i in sorted(by_index)]
+    return report
+
+
+def _run_phrasing_chunk_in_worker(cases: list[Phrasing]) -> tuple[str, dict[int, CaseResult]]:
+    w = _worker[0]
+    return _run_phrasings(cases, w.rig, w.services)
+
+
+def _run_phrasings(cases: list[Phrasing], rig: SimRig, services: Services,
+                   on_case: Callable[[], object] = lambda: None) -> tuple[str, dict[int, CaseResult]]:
+    """(method name, {case index: result}): each phrasing's trial, scored against its intended object."""
+    import dataclasses
+
+    from ogrg_robot.loop import PhaseEvent, TrialAborted, method_name, run_trial
+    from ogrg_robot.rig import PANDA_HOME_Q
+
+    grounded: list[int | None] = []
+
+    def note(event: PhaseEvent) -> None:  # ground's end names the instance the mask covers most
+        if event.phase == "ground" and event.elapsed_s is not None:
+            grounded.append(event.target)
+
+    inner = services.on_phase
+
+    def listen(event: PhaseEvent) -> None:
+        note(event)
+        if inner is not None:
+            inner(event)
+
+    listening = dataclasses.replace(services, on_phase=listen)
+    results: dict[int, CaseResult] = {}
+    for case in cases:
+        on_case()
+        rig.gripper.open()
+        ids = rig.world.start_case(case.spec, np.asarray(PANDA_HOME_Q))
+        target = ids[case.target]
+        grounded.clear()
+        reason: str | None
+        try:
+            reason = run_trial(rig, listening, case.text, until_verify=True).failure_reason
+        except TrialAborted as exc:  # the simulated arm was blocked: a failed attempt
+            reason = str(exc)
+        except OgrgError as exc:  # refused: the instruction was not read, or the scene's truth disagrees
+            reason = f"refused: {exc}"
+        assert rig.truth is not None  # a simulated rig
+        picked = grounded[-1] if grounded else None
+        lifted = target in rig.truth.lifted()
+        if picked is not None and picked != target:
+            reason = f"wrong object ({reason})" if reason else "wrong object"
+        elif not lifted and reason is None:
+            reason = "not lifted"
+        results[case.index] = CaseResult(case.family, case.text, picked == target, lifted, reason)
+    return method_name(services), results

@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from ogrg_robot.loop import Services
     from ogrg_robot.rig import Rig
 
-PROTOCOLS = ("paper", "mixed", "grounding")
+PROTOCOLS = ("paper", "mixed", "grounding", "phrasings")
 
 
 @dataclass(frozen=True)
@@ -64,11 +64,14 @@ def default_workers() -> int:
 
 
 def evaluate(
-    protocol: Annotated[str, typer.Option(help="paper (the paper's grasp table), mixed, or grounding.")] = "paper",
-    cases: Annotated[int, typer.Option(help="Grasp cases (split evenly over the protocol's settings).")] = 1600,
+    protocol: Annotated[str, typer.Option(
+        help="paper (the paper's grasp table), mixed, grounding, or phrasings (the held-out instructions written as "
+             "people talk: grounded and grasped per phrasing family).")] = "paper",
+    cases: Annotated[int, typer.Option(help="Grasp cases (split evenly over the protocol's settings); phrasings: the first N instructions.")] = 1600,
     seed: Annotated[int, typer.Option(help="Evaluation seed (scenes differ from the training seeds).")] = 1000,
     scenes: Annotated[Path | None, typer.Option(
-        "--scenes", "--data", help="grounding: collected test scenes; --task rgs: the OCID-VLG root.")] = None,
+        "--scenes", "--data", help="grounding: collected test scenes; phrasings: a phrasing set (default the shipped "
+                                   "one); --task rgs: the OCID-VLG root.")] = None,
     task: Task = "rga",
     grounder: GrounderName = "auto",
     grasp: GraspName = "auto",
@@ -124,6 +127,8 @@ def run_eval_command(request: EvalRequest) -> int:
         return rgs_eval_command(request.checkpoint, request.scenes, out_json=request.json_out)
     if request.protocol == "grounding":
         return _eval_grounding(request)
+    if request.protocol == "phrasings":
+        return _eval_phrasings(request)
     return _eval_grasp(request)
 
 
@@ -175,6 +180,29 @@ def _eval_grasp(request: EvalRequest) -> int:
                            factors=factors)
     typer.echo(f"method: {report.method}")
     typer.echo(report.table())
+    if request.json_out:
+        request.json_out.write_text(report.to_json())
+    return 0
+
+
+def _eval_phrasings(request: EvalRequest) -> int:
+    """The held-out phrasing set: each instruction once on its scene; the table per phrasing family, then the
+    instructions that failed and why."""
+    from ogrg_robot import evaluate as ev
+    from ogrg_robot.rig import load_config
+
+    if request.domain != "clean" or request.vary != "all":
+        raise OgrgError("--protocol phrasings runs on the rig's own camera: leave out --domain and --vary")
+    report = ev.eval_phrasings(services_factory(request), path=request.scenes or ev.PHRASINGS, cases=request.cases,
+                               workers=request.workers, rig_config=load_config(request.rig))
+    typer.echo(f"method: {report.method}")
+    typer.echo("per phrasing family:")
+    typer.echo(report.table())
+    for r in report.results:
+        if not (r.grounding_correct and r.grasp_success):
+            typer.echo(f"  {'grounded' if r.grounding_correct else 'NOT grounded'}, "
+                       f"{'grasped' if r.grasp_success else 'not grasped'} [{r.setting}] '{r.instruction}': "
+                       f"{r.failure_reason}")
     if request.json_out:
         request.json_out.write_text(report.to_json())
     return 0

@@ -64,6 +64,10 @@ def _spoken_lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
     lex[("behind",)] = ("rel", "above")
     for w in words.FAR_WORDS:
         lex[(w,)] = ("rel", "farthest")
+    for outermost in words.OUTERMOST_PHRASES:
+        lex[outermost] = ("rel", "farthest")  # only before a side ("all the way on the left"); see _lex
+    for w in (*words.NEAR_WORDS, *words.BY_WORDS):
+        lex[(w,)] = ("rel", "nearest")
     lex[("between",)] = ("between", "between")
     lex[("and",)] = ("and", "and")
     for w in words.ROBOT_WORDS:
@@ -74,6 +78,8 @@ def _spoken_lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
         lex[(w,)] = ("ordinal", str(rank))
     for w in words.SUPERLATIVES:
         lex[(w,)] = ("superlative", w)
+    for w, sup in words.SIZE_WORDS.items():
+        lex[(w,)] = ("superlative", sup)
     for w in words.GROUPS:
         lex[(w,)] = ("group", w)
     for w, c in words.SYNONYMS.items():
@@ -87,6 +93,7 @@ def _lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
         lex[(w,)] = ("filler", w)
     for phrase in FILLER_PHRASES:
         lex[phrase] = ("filler", " ".join(phrase))
+    lex[(",",)] = ("filler", ",")
     for w in WORKSPACE_WORDS:
         lex[(w,)] = ("workspace", w)
     for w in NOUN_WORDS:
@@ -101,6 +108,7 @@ def _lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
     lex[("column",)] = ("colword", "column")
     for w, v in EXTREME_WORDS.items():
         lex[(w,)] = ("extreme", v)
+        lex[(w.removesuffix("most"), "most")] = ("extreme", v)  # "left most", "top most"
     for w, v in REL_SINGLE.items():
         lex[(w,)] = ("rel", v)
     lex[("next", "to")] = ("rel", "nearest")
@@ -131,7 +139,8 @@ class _Span:
 
 
 def _tokens(text: str) -> list[str]:
-    tokens = re.findall(r"[a-z]+", words.expand_contractions(text))
+    # A comma is kept: it can end a fronted relation ("to the left of the box, the cup").
+    tokens = re.findall(r"[a-z]+|,", words.expand_contractions(text))
     # Plurals of known words read as the words ("boxes", "cups"); known words stay as they are.
     return [t if t in KNOWN_WORDS else words.singular(t, KNOWN_WORDS) or t for t in tokens]
 
@@ -154,6 +163,16 @@ def _lex(tokens: list[str]) -> list[_Span]:
         if (s.words == words.EMPHASIS and j + 1 < len(spans) and spans[j + 1].kind in ("rel", "between")
                 and (j == 0 or spans[j - 1].words != "the")):
             s.kind, s.value, s.ignored = "filler", s.words, True
+    for j, s in enumerate(spans):
+        # "on the far left", "furthest right", "all the way at the back": the outermost towards that side.
+        if s.kind == "rel" and s.value == "farthest":
+            k = j + 1
+            while k < len(spans) and spans[k].kind == "filler" and spans[k].value in ("to", "the", "on", "at", "in"):
+                k += 1
+            if k < len(spans) and spans[k].kind in ("col", "side"):
+                side = spans[k].value
+                s.kind, s.value = "filler", s.words
+                spans[k].kind, spans[k].value = "extreme", side
     return spans
 
 
@@ -191,7 +210,7 @@ def _suggestions() -> dict[str, str]:
     """Each word an instruction may say that changes the target -> what to suggest for a word like it."""
     said = [*CATEGORIES, *COLOUR_WORDS, *SHAPE_WORDS, *words.GROUPS, *ROW_WORDS, *COL_WORDS, *CENTRE_WORDS,
             *EXTREME_WORDS, *REL_SINGLE, "behind", "between", "front", *words.FAR_WORDS, *words.ORDINALS,
-            *words.SUPERLATIVES]
+            *words.SUPERLATIVES, *words.SIZE_WORDS, *words.NEAR_WORDS]
     return {w: w for w in said} | dict(words.SYNONYMS)
 
 
@@ -232,7 +251,7 @@ def _ranked(spans: list[_Span]) -> Ordinal | Superlative | Extreme | None:
     if superlatives:
         if len(said) > 1:
             raise bad
-        return Superlative(*words.SUPERLATIVES[superlatives[0].words])
+        return Superlative(*words.SUPERLATIVES[superlatives[0].value])
     if len(sides) != 1 or len(said) != len(ordinals) + 1 or len(ordinals) > 1:
         raise bad
     if not ordinals:  # "the front cup", "the cup at the back"
@@ -286,6 +305,13 @@ def _position(spans: list[_Span]) -> Cell | Extreme | Ordinal | Superlative | No
     return Cell("middle", "center")  # "center", "middle", "middle center"
 
 
+def _category_next(spans: list[_Span], i: int) -> bool:
+    """The next word after any filler ("the") is a category."""
+    while i < len(spans) and spans[i].kind == "filler":
+        i += 1
+    return i < len(spans) and spans[i].kind == "category"
+
+
 def _split_relation(spans: list[_Span]) -> tuple[list[_Span], str | None, list[_Span]]:
     """(target spans, relation direction or None, reference spans)."""
     # "of the workspace" / "in the table" belong to an absolute position: drop them.
@@ -303,9 +329,11 @@ def _split_relation(spans: list[_Span]) -> tuple[list[_Span], str | None, list[_
             kept.append(spans[i])
         i += 1
     spans = kept
-    # "the biggest of the boxes", "the leftmost of the cups": "of" picks from a group, relates nothing.
+    # "the biggest of the boxes", "the leftmost of the cups": "of" picks from a group, relates nothing;
+    # "the box of crackers", "the can of tuna": a word for several categories, then which one.
     spans = [s for i, s in enumerate(spans)
-             if not (s.kind == "of" and i > 0 and spans[i - 1].kind in ("ordinal", "superlative", "extreme", "noun"))]
+             if not (s.kind == "of" and i > 0 and (spans[i - 1].kind in ("ordinal", "superlative", "extreme", "noun")
+                                                   or (spans[i - 1].kind == "group" and _category_next(spans, i + 1))))]
     found: list[tuple[int, int, str]] = []  # (start, end of the relation words, direction)
     for i, s in enumerate(spans):
         if (s.kind == "rel" and s.value in ("nearest", "farthest") and i + 1 < len(spans)
@@ -350,7 +378,12 @@ def _split_relation(spans: list[_Span]) -> tuple[list[_Span], str | None, list[_
         return spans[:start] + rest, direction, []
     if direction == "between":
         return spans[:start], direction, spans[start + 1:]
-    return spans[:start], direction, spans[end:]
+    before, after = spans[:start], spans[end:]
+    commas = [j for j, s in enumerate(after) if s.words == ","]
+    if commas and not any(s.kind in NOUN_KINDS for s in before):
+        # The relation said first: "to the left of the gelatin box, the cup".
+        return before + after[commas[0] + 1:], direction, after[:commas[0]]
+    return before, direction, after
 
 
 def _one_object(spans: list[_Span]) -> None:

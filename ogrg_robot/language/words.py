@@ -27,14 +27,15 @@ def expand_contractions(text: str) -> str:
 
 # Words that do not change which object is meant; the parser drops them and says which it dropped.
 IGNORED = ("directly", "just", "exactly", "precisely", "straight", "immediately", "kindly", "kitchen",
-           "please", "thanks", "me")
+           "please", "pls", "plz", "thanks", "me", "very")
 IGNORED_PHRASES = (("thank", "you"),)
 # "right" is ignored only as in "right below" (before a relation word); elsewhere it is a side.
 EMPHASIS = "right"
 # Grammar around the request that the generator's filler lacks.
 MORE_FILLER = ("will", "am", "are", "have", "you", "it", "some", "us", "away", "okay", "ok", "hey", "gimme", "retrieve",
-               "collect", "reach", "find")
-MORE_FILLER_PHRASES = (("can", "i"), ("could", "i"), ("may", "i"))
+               "collect", "reach", "find", "mind", "love", "passing", "grabbing", "handing", "getting", "bringing",
+               "fetching", "picking", "giving", "taking")
+MORE_FILLER_PHRASES = (("can", "i"), ("could", "i"), ("may", "i"), ("be", "so", "kind", "as", "to"))
 
 
 def _partial_nouns() -> dict[str, str]:
@@ -68,11 +69,19 @@ ROBOT_WORDS = ("robot", "arm", "gripper")
 SPEAKER_WORDS = ("me", "you", "us")  # "closest to me": the person stands at the robot
 FRONT_BACK = {"front": "bottom", "back": "top"}  # the workspace side towards / away from the robot
 FAR_WORDS = ("far", "farthest", "furthest", "farther", "further")
+NEAR_WORDS = ("closer", "nearer")  # of two: "the closer cup", "the cup nearer the sponge"
+BY_WORDS = ("by",)  # "the cup by the sponge": next to it
+# "on the far left", "the cup furthest right", "all the way on the left": the extreme towards that side.
+OUTERMOST_PHRASES = (("all", "the", "way"),)
 
 ORDINALS = {"first": 1, "second": 2, "third": 3, "fourth": 4, "fifth": 5}
 # (measure, most): "biggest" the most volume, "shortest" the least height.
 SUPERLATIVES = {"biggest": ("size", True), "largest": ("size", True), "smallest": ("size", False),
                 "tiniest": ("size", False), "tallest": ("height", True), "shortest": ("height", False)}
+# Of a few, "the big box" and "the bigger box" mean the biggest: plain and comparative words read as superlatives.
+SIZE_WORDS = {"big": "biggest", "bigger": "biggest", "large": "largest", "larger": "largest", "small": "smallest",
+              "smaller": "smallest", "little": "smallest", "tiny": "tiniest", "tall": "tallest", "taller": "tallest",
+              "short": "shortest", "shorter": "shortest"}
 
 
 def singular(word: str, known: set[str]) -> str | None:
