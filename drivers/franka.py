@@ -11,10 +11,17 @@ rig's speed scale), and a per-waypoint factor stretches a move to the plan's dur
 Before moving, the driver predicts franky's path with Ruckig (as franky computes it: time
 synchronisation) and refuses a move that would leave the planned path by more than
 ``max_path_deviation``.
+
+Contact: the rig's reflex thresholds go to the robot on connect (franky's ``set_collision_behavior``); a
+guarded move (``JointTrajectory.guard_force_n``, the descent to a grasp) carries a franky reaction that
+replaces the motion with a joint stop once the estimated external force along z (either sign: the sign of
+the robot's estimate at a table contact is for a real robot to show) exceeds the guard, so the arm stops
+at contact instead of pressing on until a reflex. A reflex or a user stop is a ``ReflexError``.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
 from types import ModuleType
@@ -22,13 +29,16 @@ from typing import TYPE_CHECKING, ClassVar, Literal, NamedTuple
 
 import numpy as np
 
-from ogrg_robot.errors import DriverError, OgrgError
+from ogrg_robot.errors import DriverError, OgrgError, ReflexError
 from ogrg_robot.hardware import Arm, FollowResult, Gripper, JointState, JointTrajectory
 
 if TYPE_CHECKING:
     import franky
 
 REST_SPEED = 1e-6  # rad/s: a trajectory sample slower than this on every joint is at rest
+# franky's own collision thresholds (its Robot's defaults), kept where a rig sets only the other kind
+DEFAULT_COLLISION_TORQUE_NM = 20.0
+DEFAULT_COLLISION_FORCE_N = 30.0
 
 
 def _import_franky() -> ModuleType:
@@ -89,6 +99,9 @@ class FrankyArmConfig:
     settle_timeout_s: float = 2.0
     max_path_deviation: float = 0.02  # rad between the planned path and franky's
     poll_period_s: float = 0.01
+    # Reflex thresholds (a rig file's default: its [contact]); None: the robot's own.
+    collision_torque_nm: tuple[float, ...] | None = None  # 7 joints, Nm
+    collision_force_n: tuple[float, ...] | None = None  # x, y, z (N), then about x, y, z (Nm)
 
 
 class FrankyArm(Arm):
@@ -111,6 +124,8 @@ class FrankyArm(Arm):
         settle_timeout_s: float = 2.0,
         max_path_deviation: float = 0.02,
         poll_period_s: float = 0.01,
+        collision_torque_nm: tuple[float, ...] | None = None,
+        collision_force_n: tuple[float, ...] | None = None,
     ) -> None:
         from ogrg_robot.motion.limits import limits_for
 
@@ -126,6 +141,8 @@ class FrankyArm(Arm):
         self.settle_timeout_s = float(settle_timeout_s)
         self.max_path_deviation = float(max_path_deviation)
         self.poll_period_s = float(poll_period_s)
+        self.collision_torque_nm = _thresholds(collision_torque_nm, 7, "collision_torque_nm")
+        self.collision_force_n = _thresholds(collision_force_n, 6, "collision_force_n")
         self._robot: franky.Robot | None = None
         self._lost = False  # the connection dropped: the robot stopped itself, nothing to send
 
@@ -136,7 +153,8 @@ class FrankyArm(Arm):
             host=config.host, model=config.model, speed_scale=config.speed_scale, realtime=config.realtime == "enforce",
             goal_tolerance=config.goal_tolerance, start_tolerance=config.start_tolerance,
             settle_timeout_s=config.settle_timeout_s, max_path_deviation=config.max_path_deviation,
-            poll_period_s=config.poll_period_s,
+            poll_period_s=config.poll_period_s, collision_torque_nm=config.collision_torque_nm,
+            collision_force_n=config.collision_force_n,
         )
 
     # ---- session ------------------------------------------------------------------------
@@ -148,6 +166,7 @@ class FrankyArm(Arm):
         try:
             robot = franky.Robot(self.host, relative_dynamics_factor=self.speed_scale, realtime_config=config)
             self._set_joint_limits(robot)
+            self._set_collision_behavior(robot)
         except OgrgError:
             raise
         except Exception as exc:  # noqa: BLE001 - franky raises several unrelated types
@@ -162,6 +181,14 @@ class FrankyArm(Arm):
             (robot.joint_jerk_limit, self.limits.dddq_max),
         ):
             limit.set(np.minimum(ours, np.asarray(limit.max, dtype=float)).tolist())
+
+    def _set_collision_behavior(self, robot: franky.Robot) -> None:
+        """The rig's reflex thresholds; where only one kind is given, the other keeps franky's default."""
+        if self.collision_torque_nm is None and self.collision_force_n is None:
+            return
+        torque = self.collision_torque_nm or (DEFAULT_COLLISION_TORQUE_NM,) * 7
+        force = self.collision_force_n or (DEFAULT_COLLISION_FORCE_N,) * 6
+        robot.set_collision_behavior(list(torque), list(force))
 
     def disconnect(self) -> None:
         # franky closes the connection when the Robot object goes away.
@@ -225,11 +252,17 @@ class FrankyArm(Arm):
             waypoints.append(franky.JointWaypoint(target, relative_dynamics_factor=factor))
             start = end
         result = FollowResult(states=[self.joint_state()])
+        motion = franky.JointWaypointMotion(waypoints)
+        touched = self._guard(motion, trajectory.guard_force_n)
         try:
-            robot.move(franky.JointWaypointMotion(waypoints), asynchronous=True)
+            robot.move(motion, asynchronous=True)
             while not robot.join_motion(timeout=self.poll_period_s):
                 result.states.append(self.joint_state())
-            self._settle(q_path[-1], result, label)
+            if touched is not None and touched.is_set():
+                result.contact = True  # stopped at contact: where it stands is the move's end
+                result.states.append(self.joint_state())
+            else:
+                self._settle(q_path[-1], result, label)
         except DriverError:
             self._stop_quietly()
             raise
@@ -241,6 +274,20 @@ class FrankyArm(Arm):
             self._stop_quietly()
             raise
         return result
+
+    @staticmethod
+    def _guard(motion: franky.JointWaypointMotion, force_n: float | None) -> threading.Event | None:
+        """A reaction that stops ``motion`` once |F_z| of the external wrench exceeds ``force_n``; the event is set
+        when it fired (from franky's control thread)."""
+        if force_n is None:
+            return None
+        franky = _import_franky()
+        touched = threading.Event()
+        fz = franky.Measure.FORCE_Z
+        reaction = franky.Reaction((fz > force_n) | (fz < -force_n), franky.JointStopMotion())
+        reaction.register_callback(lambda state, rel_time, abs_time: touched.set())
+        motion.add_reaction(reaction)
+        return touched
 
     def _validated(self, trajectory: JointTrajectory) -> tuple[np.ndarray, np.ndarray]:
         times = np.asarray(trajectory.times, dtype=float)
@@ -360,12 +407,20 @@ class FrankyArm(Arm):
         if name in ("ControlException", "CommandException"):
             # libfranka reports a pressed user stop and some reflexes (a joint or Cartesian limit, a collision
             # during a command) as a CommandException, the rest of the reflexes as a ControlException.
-            return DriverError(
+            return ReflexError(
                 f"the arm at {self.host} stopped while {doing}: a user stop or a reflex ({text}); release the user "
                 "stop or clear the cause (move the arm free by hand in guiding mode if it touched something), then "
-                f"recover: python -c \"import franky; franky.Robot('{self.host}').recover_from_errors()\" (or in Desk)"
+                "recover: ogrg arm recover --rig RIG.toml (or in Desk)"
             )
         return DriverError(f"the arm at {self.host} failed while {doing}: {_one_line(exc)}")
+
+
+def _thresholds(values: tuple[float, ...] | None, n: int, name: str) -> tuple[float, ...] | None:
+    if values is None:
+        return None
+    if len(values) != n or any(not float(v) > 0 for v in values):
+        raise OgrgError(f"[arm] {name} needs {n} positive values, got {list(values)}")
+    return tuple(float(v) for v in values)
 
 
 def _rest_indices(trajectory: JointTrajectory) -> list[int]:

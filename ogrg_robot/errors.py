@@ -15,3 +15,8 @@ class UnreachableGrasp(OgrgError):
 
 class DriverError(OgrgError):
     """A device stopped answering or reported a fault (dropped connection, reflex, timeout)."""
+
+
+class ReflexError(DriverError):
+    """The arm stopped itself on a reflex (a collision threshold, a joint limit) or a user stop: it moves again
+    after error recovery (``ogrg arm recover``) once the cause is cleared."""

@@ -74,6 +74,9 @@ class JointTrajectory:
     dq: np.ndarray  # (N, 7)
     ddq: np.ndarray  # (N, 7)
     label: str = ""  # the pick phase this segment belongs to, e.g. "approach"
+    # A guarded move (the descent to a grasp): the arm stops where the contact force at the tool exceeds this (N),
+    # and that is the move's end, not a fault. None: contact is a fault (the arm's reflex).
+    guard_force_n: float | None = None
 
     @property
     def duration(self) -> float:
@@ -85,6 +88,7 @@ class FollowResult:
     """What an arm measured while following a trajectory."""
 
     states: list[JointState] = field(default_factory=list)
+    contact: bool = False  # a guarded move stopped at contact before its end (``JointTrajectory.guard_force_n``)
 
 
 class Arm(abc.ABC):
@@ -136,6 +140,7 @@ class Gripper(abc.ABC):
 
     kind: Literal["soft", "parallel"] = "soft"
     max_width: float = 0.08  # opening, metres
+    check_period_s: float = 0.05  # how often a watch calls ``check`` while the gripper holds
 
     def connect(self) -> None:  # noqa: B027
         pass
@@ -166,6 +171,14 @@ class Gripper(abc.ABC):
     def describe(self) -> str:
         """What the gripper is, for reports (e.g. the bus its valve is on)."""
         return type(self).__name__
+
+    def check(self) -> None:  # noqa: B027 - a gripper with nothing to poll has nothing to lose
+        """Raise ``DriverError`` naming what was lost when the gripper may no longer hold as commanded.
+
+        Called every ``check_period_s`` from another thread during the motions of a trial while the gripper
+        is closed (``ogrg_robot.motion.watch``), so it must be safe beside ``open``/``close``. The default
+        polls nothing: a driver whose link can drop (a valve terminal) reads it back here.
+        """
 
     def __enter__(self) -> "Gripper":
         self.connect()

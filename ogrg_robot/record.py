@@ -16,7 +16,9 @@ Entity paths (the constants below; replay and the tests read them back):
                                             ...), then the trial's status at its end
 ``trial/step``                              StateChange: the motion or gripper step running
 ``trial/metadata``                          TextDocument, JSON: trial id, rig, method,
-                                            checkpoint, operator, ... (static; for replay)
+                                            checkpoint, operator, ... and the versions it was
+                                            written with (``recording_schema``,
+                                            ``rerun_version``) (static; for replay)
 ``trial/instruction``                       TextDocument: the instruction and its kind
 ``trial/phases``                            TextLog: one line per finished phase
 ``trial/phase_durations/<phase>``           Scalars: each phase's wall-clock duration, seconds
@@ -84,6 +86,9 @@ if TYPE_CHECKING:
 
 APPLICATION_ID = "ogrg"
 TIMELINE = "trial_time"
+# The layout of entity paths above: bump it when a path or what it holds changes, so that replay can tell.
+RECORDING_SCHEMA = 1
+SPAWNED_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"  # where ``rr.spawn`` listens (rerun's default)
 
 SUMMARY = layout.SUMMARY
 PHASE_STATE = layout.PHASE_STATE
@@ -253,7 +258,8 @@ class TrialRecorder:
     ``urdf_path`` the robot is drawn and animated from measured joint states; ``fk`` maps a
     joint vector to T_base_tool and adds tool paths and the tool pose.
     ``spawn_viewer`` also streams to a live rerun viewer (the file is written regardless).
-    ``clock`` is the time source of the trial timeline (see ``attach``).
+    ``clock`` is the time source of the trial timeline (see ``attach``). ``serve_url`` also streams to a
+    live view's gRPC server (``record_serve.LiveServer``), for viewers on other machines.
     """
 
     def __init__(
@@ -266,6 +272,7 @@ class TrialRecorder:
         fk: Fk | None = None,
         robot_meshes: Literal["collision", "visual"] = "collision",
         clock: Clock | None = None,
+        serve_url: str | None = None,
     ):
         import rerun as rr
 
@@ -293,18 +300,20 @@ class TrialRecorder:
 
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=trial_id)
         blueprint = layout.layout(layout.Logged(frame=True, joints=True, gripper=True))  # until the trial's own
+        viewers = [serve_url] if serve_url else []  # the live view's server (record_serve), then a local viewer
         if spawn_viewer:
             try:
                 rr.spawn(connect=False)
-                self.rec.set_sinks(rr.GrpcSink(), rr.FileSink(str(self.path)), default_blueprint=blueprint)
+                viewers.append(SPAWNED_VIEWER_URL)
             except Exception as exc:  # no display or no viewer binary: the file still matters most
                 warnings.warn(f"rerun viewer not started ({exc}); recording to {self.path} only", stacklevel=2)
-                self.rec.save(self.path, default_blueprint=blueprint)
-        else:
-            self.rec.save(self.path, default_blueprint=blueprint)
+        self.rec.set_sinks(rr.FileSink(str(self.path)), *[rr.GrpcSink(url) for url in dict.fromkeys(viewers)],
+                           default_blueprint=blueprint)
         self.rec.send_recording_name(trial_id)
         self.rec.log(WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        self.rec.log(METADATA, rr.TextDocument(to_json({"trial_id": trial_id, **metadata}), media_type="text/plain"), static=True)
+        versions = {"recording_schema": RECORDING_SCHEMA, "rerun_version": rr.__version__}
+        self.rec.log(METADATA, rr.TextDocument(to_json({"trial_id": trial_id, **metadata, **versions}),
+                                               media_type="text/plain"), static=True)
         self._log_series_styles()
         self._log_story()
 

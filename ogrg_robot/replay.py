@@ -3,10 +3,15 @@
 Recordings are read with rerun's own reader (``rerun.chunk.RrdReader``); the entity paths
 are those documented in ``ogrg_robot.record``. A recording whose writer died without closing
 it (no footer) still reads; ``ensure_footer`` rewrites it into a complete file.
+
+A recording from another rerun release is refused with the command that migrates it: the .rrd header names
+the rerun version that wrote it, and rerun's encoding and component names change between minor releases, so
+reading it as it is would fail far from the cause (a missing camera frame, an empty summary).
 """
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
@@ -33,6 +38,42 @@ _U8, _F32, _F64 = 6, 34, 35  # rerun ChannelDatatype codes this module decodes
 _DTYPES = {6: np.uint8, 7: np.int8, 8: np.uint16, 9: np.int16, 10: np.uint32, 11: np.int32,
            12: np.uint64, 13: np.int64, 33: np.float16, 34: np.float32, 35: np.float64}
 _CHANNELS = {1: 1, 2: 3, 3: 4, 4: 3, 5: 4}  # ColorModel -> channels
+_RRD_MAGIC = b"RRF"  # an .rrd starts with the FourCC "RRF<n>", then the writer's version: major, minor, patch, meta
+
+
+def rrd_writer_version(path: str | Path) -> tuple[int, int, int]:
+    """The rerun version (major, minor, patch) that wrote the .rrd at ``path``, read from its header."""
+    path = Path(path)
+    with path.open("rb") as f:
+        head = f.read(8)
+    if len(head) < 8 or not head.startswith(_RRD_MAGIC):
+        raise OgrgError(f"{path} is not a rerun recording (.rrd): it lacks rerun's file header; give a file that "
+                        f"`ogrg trial` wrote, or a trial id")
+    return head[4], head[5], head[6]
+
+
+def installed_rerun_version() -> tuple[int, int, int]:
+    import rerun
+
+    match = re.match(r"(\d+)\.(\d+)\.(\d+)", rerun.__version__)
+    if match is None:
+        raise OgrgError(f"cannot read the installed rerun version {rerun.__version__!r}: reinstall rerun-sdk")
+    major, minor, patch = (int(x) for x in match.groups())
+    return major, minor, patch
+
+
+def check_rerun_version(path: str | Path) -> None:
+    """Refuse, in one line that says how to migrate it, a recording from another rerun minor release (patch
+    releases read each other's files)."""
+    written, installed = rrd_writer_version(path), installed_rerun_version()
+    if written[:2] == installed[:2]:
+        return
+    w, i = ".".join(map(str, written)), ".".join(map(str, installed))
+    if written[:2] < installed[:2]:
+        raise OgrgError(f"{path} was written by rerun {w} and this is rerun {i}: migrate it with "
+                        f"`rerun rrd migrate {path}` (the old file is kept as .backup.rrd), then replay it again")
+    raise OgrgError(f"{path} was written by rerun {w}, newer than the installed {i}: `rerun rrd migrate` only "
+                    f"upgrades, so replay it with an ogrg-robot on rerun {w}")
 
 
 class RecordingFile:
@@ -44,6 +85,7 @@ class RecordingFile:
         self.path = Path(path)
         if not self.path.is_file():
             raise OgrgError(f"recording {self.path} does not exist: check the path or the ledger's recording_path")
+        check_rerun_version(self.path)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "no footer" warning: handled via ``complete``
             try:
@@ -64,6 +106,13 @@ class RecordingFile:
         self._batches: dict[str, list] = {}
         for chunk in chunks:
             self._batches.setdefault(chunk.entity_path, []).append((chunk.is_static, chunk.to_record_batch()))
+        self.metadata: dict = _json(self.text(R.METADATA)) or {}
+        # None: written before the versions were stored (schema 1's layout, rerun from the file header).
+        self.schema: int | None = self.metadata.get("recording_schema")
+        self.rerun_version: str | None = self.metadata.get("rerun_version")
+        if self.schema is not None and self.schema > R.RECORDING_SCHEMA:
+            raise OgrgError(f"{self.path} has recording schema {self.schema}, newer than this ogrg-robot reads "
+                            f"({R.RECORDING_SCHEMA}): replay it with the ogrg-robot that wrote it, or upgrade")
 
     @property
     def entities(self) -> list[str]:
@@ -172,9 +221,12 @@ class ReplaySummary:
     instruction_kind: str | None
     metadata: dict = field(default_factory=dict)
     complete: bool = True  # False: the writer died before closing the file (no footer)
+    written_by: str | None = None  # "rerun 0.41.0, recording schema 1" (None: a recording without them)
 
     def format(self) -> str:
         lines = [f"trial {self.trial_id}  ({self.path})"]
+        if self.written_by:
+            lines.append(f"  written by: {self.written_by}")
         if not self.complete:
             lines.append("  recording was not closed (writer died); run `ogrg replay ... --repair` to add a footer")
         for key in ("rig", "method", "checkpoint_hash", "operator", "scene_id"):
@@ -231,9 +283,16 @@ def summarize(path: str | Path) -> ReplaySummary:
         verdict=_json(recording.text(R.VERDICT)),
         instruction=instruction,
         instruction_kind=kind,
-        metadata=_json(recording.text(R.METADATA)) or {},
+        metadata=recording.metadata,
         complete=recording.complete,
+        written_by=_written_by(recording),
     )
+
+
+def _written_by(recording: RecordingFile) -> str | None:
+    if recording.rerun_version is None and recording.schema is None:
+        return None
+    return f"rerun {recording.rerun_version or '?'}, recording schema {recording.schema or '?'}"
 
 
 def ensure_footer(path: str | Path) -> bool:
@@ -268,6 +327,7 @@ def open_viewer(path: str | Path) -> subprocess.Popen:
     path = Path(path)
     if not path.is_file():
         raise OgrgError(f"recording {path} does not exist")
+    check_rerun_version(path)
     return subprocess.Popen([rerun_executable(), str(path)], start_new_session=True)
 
 
@@ -511,6 +571,7 @@ def stored_layouts(path: str | Path) -> list[list[LayoutView]]:
     import pyarrow as pa
     from rerun.chunk import RrdReader
 
+    check_rerun_version(path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         reader = RrdReader(Path(path))

@@ -52,6 +52,54 @@ class Workspace:
 
 
 @dataclass(frozen=True)
+class Contact:
+    """``[contact]`` of a rig file: what counts as touching, and what the arm's reflexes allow.
+
+    ``guard_force_n``: the descent to a grasp stops where the contact force at the tool exceeds it, and the
+    gripper closes there (a soft gripper meeting the table or the object is a handled event); 0 turns it off.
+    ``collision_torque_nm`` (7 joints, or a list of one value for all) and ``collision_force_n`` (x, y, z in N
+    and the torques about them in Nm, or one value) are the arm's reflex thresholds (franky's collision behaviour:
+    above them the robot stops itself and needs error recovery); empty: the robot's own settings. The z force
+    threshold must stay above the guard force, or the reflex fires first.
+    """
+
+    guard_force_n: float = 10.0
+    collision_torque_nm: tuple[float, ...] = ()
+    collision_force_n: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.guard_force_n:
+            raise OgrgError(f"guard_force_n must be >= 0 N (0: no guard), got {self.guard_force_n}")
+        for name, values, n in (("collision_torque_nm", self.collision_torque_nm, 7),
+                                ("collision_force_n", self.collision_force_n, 6)):
+            if len(values) not in (0, 1, n) or any(not v > 0 for v in values):
+                raise OgrgError(f"{name} needs {n} positive values or one for all, got {list(values)}")
+        force = self.force_thresholds
+        if force is not None and self.guard_force_n and force[2] <= self.guard_force_n:
+            raise OgrgError(f"the z collision force {force[2]:g} N must exceed guard_force_n "
+                            f"{self.guard_force_n:g} N, or the reflex stops the descent before the guard")
+
+    @property
+    def guard(self) -> float | None:
+        """The descent's guard force (N), None when turned off."""
+        return self.guard_force_n or None
+
+    @property
+    def torque_thresholds(self) -> tuple[float, ...] | None:
+        return _per_axis(self.collision_torque_nm, 7)
+
+    @property
+    def force_thresholds(self) -> tuple[float, ...] | None:
+        return _per_axis(self.collision_force_n, 6)
+
+
+def _per_axis(values: tuple[float, ...], n: int) -> tuple[float, ...] | None:
+    if not values:
+        return None
+    return tuple(float(v) for v in (values * n if len(values) == 1 else values))
+
+
+@dataclass(frozen=True)
 class CalibrationBoard:
     """The ChArUco board of a rig file's ``[calibration_board]``: ``squares_x`` x ``squares_y`` squares
     of ``square_length`` metres, ArUco markers of ``marker_length`` from ``dictionary``."""
@@ -112,6 +160,7 @@ class RigConfig:
     tool: Tool | None = None  # the gripper on the flange; None: the URDF's Franka Hand
     obstacles: tuple[Obstacle, ...] = ()  # what the arm must not touch besides the table (a camera stand)
     place_q: tuple[float, ...] | None = None  # where the gripper opens without asking (low over the table); None: hand over
+    contact: Contact = field(default_factory=Contact)  # the descent's guard force, the arm's reflex thresholds
     # A whole-rig driver's own sections of the file (e.g. the simulator's [camera]), parsed by its classes.
     driver_sections: dict[str, Any] = field(default_factory=dict)
     source: Path | None = None  # the file it was read from
@@ -188,6 +237,7 @@ class _RigFile:
     tool: dict[str, Any] | None = None
     obstacles: tuple[dict[str, Any], ...] = ()
     place_q: tuple[float, ...] | None = None
+    contact: dict[str, Any] = field(default_factory=dict)
 
 
 def load_config(path: str | Path) -> RigConfig:
@@ -206,6 +256,7 @@ def load_config(path: str | Path) -> RigConfig:
     safety = parse_config(_SafetySection, top.safety, f"{where}: [safety]")
     if not 0.0 < safety.speed_scale <= 1.0:
         raise OgrgError(f"{where}: safety.speed_scale must be in (0, 1], got {safety.speed_scale}")
+    contact = parse_config(Contact, top.contact, f"{where}: [contact]")
     devices: dict[str, DeviceSpec | None] = dict.fromkeys(DEVICE_KINDS)
     sections = {"arm": top.arm, "gripper": top.gripper, "camera": top.camera}
     driver_sections: dict[str, Any] = {}
@@ -219,7 +270,7 @@ def load_config(path: str | Path) -> RigConfig:
                            for kind, section in sections.items() if section is not None}
     else:
         for kind, section in sections.items():
-            devices[kind] = _device(kind, section or {}, f"{where}: [{kind}]", safety.speed_scale)
+            devices[kind] = _device(kind, section or {}, f"{where}: [{kind}]", safety.speed_scale, contact)
     return RigConfig(
         name=top.name,
         driver=top.driver,
@@ -236,6 +287,7 @@ def load_config(path: str | Path) -> RigConfig:
         tool=None if top.tool is None else parse_config(Tool, top.tool, f"{where}: [tool]"),
         obstacles=tuple(parse_config(Obstacle, o, f"{where}: [[obstacles]] {i + 1}") for i, o in enumerate(top.obstacles)),
         place_q=_place_q(top.place_q, where),
+        contact=contact,
         driver_sections=driver_sections,
         source=path,
     )
@@ -247,15 +299,23 @@ def _place_q(place_q: tuple[float, ...] | None, where: str) -> tuple[float, ...]
     return place_q
 
 
-def _device(kind: str, section: dict[str, Any], where: str, speed_scale: float) -> DeviceSpec:
-    """A device section, parsed into its driver's config class; the rig's speed scale caps an arm that sets none."""
+def _device(kind: str, section: dict[str, Any], where: str, speed_scale: float,
+            contact: Contact | None = None) -> DeviceSpec:
+    """A device section, parsed into its driver's config class; the rig's speed scale caps an arm that sets none,
+    and [contact]'s reflex thresholds reach an arm whose driver takes them (``collision_torque_nm``, ...)."""
     values = dict(section)
     name = values.pop("driver", None)
     if not isinstance(name, str):
         raise OgrgError(f"{where} needs a 'driver' entry, e.g. driver = \"<name>\"")
     driver = load_driver(kind, name)
-    if kind == "arm" and "speed_scale" in {f.name for f in fields(driver.config_class)}:
+    takes = {f.name for f in fields(driver.config_class)}
+    if kind == "arm" and "speed_scale" in takes:
         values.setdefault("speed_scale", speed_scale)
+    if kind == "arm" and contact is not None:
+        for key, value in (("collision_torque_nm", contact.torque_thresholds),
+                           ("collision_force_n", contact.force_thresholds)):
+            if key in takes and value is not None:
+                values.setdefault(key, value)
     return DeviceSpec(name, parse_config(driver.config_class, values, where, also_allowed=("driver",)))
 
 

@@ -16,7 +16,7 @@ import pytest
 from loopback_peers import FrankySim
 
 from drivers.franka import FrankaHand, FrankaHandConfig, FrankyArm, FrankyArmConfig
-from ogrg_robot.errors import DriverError, OgrgError
+from ogrg_robot.errors import DriverError, OgrgError, ReflexError
 from ogrg_robot.hardware import JointState
 from ogrg_robot.motion.kinematics import ArmKinematics
 from ogrg_robot.motion.limits import limits_for
@@ -341,4 +341,4 @@ def test_a_command_exception_is_reported_as_a_user_stop_or_reflex_with_the_recov
     text = str(exc.value)
     assert "stopped while following 'approach': a user stop or a reflex" in text
     assert message in text
-    assert "franky.Robot('127.0.0.1').recover_from_errors()" in text
+    assert "recover: ogrg arm recover --rig RIG.toml" in text and isinstance(exc.value, ReflexError)

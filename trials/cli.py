@@ -132,7 +132,7 @@ def report(
     compare: Optional[tuple[str, str]] = typer.Option(None, "--compare", help="Two methods to compare on the same scenes (exact McNemar)."),
     csv: bool = typer.Option(False, "--csv", help="Print CSV instead of the table."),
     json_out: bool = typer.Option(False, "--json", help="Print JSON instead of the table."),
-    plot: Optional[Path] = typer.Option(None, "--plot", help="Also write a bar chart with 95% intervals to this PNG."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Also write a bar chart with 95% intervals to this PNG (a second panel per session where the trials span several)."),
     rig: Optional[str] = typer.Option(None, help="Only trials on this rig."),
     method: Optional[list[str]] = typer.Option(None, "--method", help="Only these methods (repeatable)."),
     session: Optional[str] = typer.Option(None, "--session", help="Only the trials of this session (its id)."),
@@ -177,5 +177,9 @@ def report(
             typer.echo("")
             typer.echo(comparison.sentence())
     if plot is not None:
-        written = rep.plot(groups, plot, by=by)
+        # Trials from more than one session also get a panel per session (the day-to-day spread).
+        sessions = rep.group_rates(rows, by="session") if by != "session" else None
+        if sessions is not None and len([g for g in sessions if g.group != "(none)"]) < 2:
+            sessions = None
+        written = rep.plot(groups, plot, by=by, sessions=sessions)
         typer.echo(f"plot written to {written}", err=True)

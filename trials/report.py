@@ -254,35 +254,49 @@ def to_json(groups: list[GroupStats], by: str = "method", comparisons: Sequence[
     )
 
 
-def plot(groups: list[GroupStats], path: str | Path, by: str = "method") -> Path:
-    """Bars of grounding and grasp success per group with Wilson 95% whiskers, as a PNG."""
+BAR_COLOURS = {"grounding": "#4C72B0", "grasp": "#DD8452"}
+
+
+def figure(panels: Sequence[tuple[str, list[GroupStats]]]):
+    """A matplotlib Figure with one panel per (grouping, groups): grounding and grasp bars per group, with
+    Wilson 95% whiskers and k/n under each bar. Several panels side by side (e.g. by method, by session)."""
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    widths = [max(3.0, 1.6 * len(groups) + 1.0) for _, groups in panels]
+    fig = Figure(figsize=(sum(widths) + 0.5, 3.6), dpi=120)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(panels), squeeze=False, width_ratios=widths)[0]
+    width = 0.38
+    for ax, (by, groups) in zip(axes, panels):
+        x = np.arange(len(groups))
+        for offset, (label, attr) in zip((-width / 2, width / 2), (("grounding", "grounding"), ("grasp success", "grasp"))):
+            rates = [getattr(g, attr) for g in groups]
+            values = np.array([100 * (r.value or 0.0) for r in rates])
+            lows = np.array([100 * r.interval[0] for r in rates])
+            highs = np.array([100 * r.interval[1] for r in rates])
+            err = np.vstack([np.clip(values - lows, 0, None), np.clip(highs - values, 0, None)])
+            bars = ax.bar(x + offset, values, width, yerr=err, capsize=4, label=label, color=BAR_COLOURS[attr],
+                          gid=attr)
+            for bar, rate in zip(bars, rates):
+                ax.annotate(f"{rate.successes}/{rate.n}", (bar.get_x() + bar.get_width() / 2, 1), ha="center",
+                            va="bottom", fontsize=7, color="white")
+        ax.set_xticks(x, [g.group for g in groups], fontsize=7 if by == "session" else None)
+        ax.set_ylim(0, 118)  # room for the legend above the 100 % whiskers
+        ax.set_ylabel("%")
+        ax.set_title(f"success rates by {by} (Wilson 95% intervals)", fontsize=9)
+        ax.legend(fontsize=8, loc="upper center", ncol=2, frameon=False)
+    fig.tight_layout()
+    return fig
+
+
+def plot(groups: list[GroupStats], path: str | Path, by: str = "method",
+         sessions: list[GroupStats] | None = None) -> Path:
+    """Bars of grounding and grasp success per group with Wilson 95% whiskers, as a PNG; with ``sessions`` (the
+    same trials grouped by session) a second panel per session."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig = Figure(figsize=(max(4.0, 1.6 * len(groups) + 1.5), 3.6), dpi=120)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    x = np.arange(len(groups))
-    width = 0.38
-    for offset, (label, attr, color) in zip((-width / 2, width / 2),
-                                            (("grounding", "grounding", "#4C72B0"), ("grasp success", "grasp", "#DD8452"))):
-        rates = [getattr(g, attr) for g in groups]
-        values = np.array([100 * (r.value or 0.0) for r in rates])
-        lows = np.array([100 * r.interval[0] for r in rates])
-        highs = np.array([100 * r.interval[1] for r in rates])
-        err = np.vstack([np.clip(values - lows, 0, None), np.clip(highs - values, 0, None)])
-        bars = ax.bar(x + offset, values, width, yerr=err, capsize=4, label=label, color=color)
-        for bar, rate in zip(bars, rates):
-            ax.annotate(f"{rate.successes}/{rate.n}", (bar.get_x() + bar.get_width() / 2, 1), ha="center",
-                        va="bottom", fontsize=7, color="white")
-    ax.set_xticks(x, [g.group for g in groups])
-    ax.set_ylim(0, 118)  # room for the legend above the 100 % whiskers
-    ax.set_ylabel("%")
-    ax.set_title(f"success rates by {by} (Wilson 95% intervals)", fontsize=9)
-    ax.legend(fontsize=8, loc="upper center", ncol=2, frameon=False)
-    fig.tight_layout()
-    fig.savefig(path)
+    panels = [(by, groups)] + ([("session", sessions)] if sessions else [])
+    figure(panels).savefig(path)
     return path

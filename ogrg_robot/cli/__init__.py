@@ -8,6 +8,7 @@ and hands it to a function that builds the objects and calls the library.
     replay.py    ogrg replay         recordings: summary, viewer, models re-run on them
     model.py     ogrg model          preset sizes; export a run
     rig.py       ogrg rig check      a rig's devices
+    arm.py       ogrg arm recover    the arm's error recovery after a reflex
     session.py   ogrg session        a plan of trials, run and resumed
     rgs.py       ogrg rgs            RGS eval, its simulated fixture (train: `ogrg train --task rgs`)
     options.py   the options several commands share (model choice, inference options, data directory)
@@ -24,7 +25,7 @@ import sys
 import typer
 from typer.exceptions import TyperException
 
-from ogrg_robot.cli import collect, evaluate, model, replay, rgs, rig, session, train, trial
+from ogrg_robot.cli import arm, collect, evaluate, model, replay, rgs, rig, session, train, trial
 from ogrg_robot.errors import OgrgError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -36,6 +37,7 @@ app.command("eval")(evaluate.evaluate)
 app.command()(replay.replay)
 app.add_typer(model.model_app, name="model")
 app.add_typer(rig.rig_app, name="rig")
+app.add_typer(arm.arm_app, name="arm")
 app.add_typer(session.session_app, name="session")
 app.add_typer(rgs.rgs_app, name="rgs", help="RGS on OCID-VLG: eval, a simulated fixture in its layout, and train "
                                         "(the same as `ogrg train --task rgs`).")

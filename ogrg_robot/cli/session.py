@@ -25,6 +25,7 @@ from ogrg_robot.cli.options import (
     MgnCheckpoint,
     inference_config,
 )
+from ogrg_robot.cli.serve import SERVE_PORT, Serve, ServePort, serving
 from ogrg_robot.errors import OgrgError
 
 if TYPE_CHECKING:
@@ -52,6 +53,8 @@ def run(
     inference: Inference = INFERENCE,
     operator: Annotated[str, typer.Option(help="Who runs the session (for the ledger).")] = "",
     quiet: Quiet = False,
+    serve: Serve = False,
+    serve_port: ServePort = SERVE_PORT,
     data_dir: DataDir = None,
 ) -> None:
     """Run a session plan: every trial recorded and tagged with the session; resumable after a stop or a crash."""
@@ -69,7 +72,9 @@ def run(
     session_id = book.create(parsed.name, text, str(plan), rig, options)
     typer.echo(f"session {session_id} ({parsed.name}): {len(_slots(text, str(plan)))} trials; "
                f"resume after a stop: ogrg session resume {session_id}")
-    raise typer.Exit(_run_session(book, session_id, yes, quiet, data_dir))
+    with serving(serve, serve_port) as live:
+        code = _run_session(book, session_id, yes, quiet, data_dir, live)
+    raise typer.Exit(code)
 
 
 @session_app.command("resume")
@@ -77,6 +82,8 @@ def resume(
     session_id: Annotated[str, typer.Argument(help="The session id (or a unique prefix of it).")],
     yes: Yes = False,
     quiet: Quiet = False,
+    serve: Serve = False,
+    serve_port: ServePort = SERVE_PORT,
     data_dir: DataDir = None,
 ) -> None:
     """Go on with a stopped or crashed session: the trials that have not finished, with the plan and options it
@@ -87,7 +94,9 @@ def resume(
     session = book.claim(session_id)
     _check_attended(load_config(session["rig"]).is_real, yes)
     typer.echo(f"session {session['id']} ({session['name']}): resuming")
-    raise typer.Exit(_run_session(book, session["id"], yes, quiet, data_dir))
+    with serving(serve, serve_port) as live:
+        code = _run_session(book, session["id"], yes, quiet, data_dir, live)
+    raise typer.Exit(code)
 
 
 @session_app.command("list")
@@ -125,8 +134,10 @@ def _check_attended(real: bool, yes: bool) -> None:
                         + ("" if real else ", or pass --yes to run the simulated session unattended"))
 
 
-def _run_session(book: SessionBook, session_id: str, yes: bool, quiet: bool, data_dir: Path | None) -> int:
-    """The slots not yet done, in order; returns the exit code (0: the plan is complete)."""
+def _run_session(book: SessionBook, session_id: str, yes: bool, quiet: bool, data_dir: Path | None,
+                 serve_url: str | None = None) -> int:
+    """The slots not yet done, in order; returns the exit code (0: the plan is complete). ``serve_url``: the live
+    view every trial's recording also streams to."""
     from ogrg_robot.cli.trial import interrupted_exit
     from ogrg_robot.loop import TrialAborted
     from ogrg_robot.signals import stop_signals_as_interrupt
@@ -164,11 +175,12 @@ def _run_session(book: SessionBook, session_id: str, yes: bool, quiet: bool, dat
                 ledger.slot = slot.key
                 typer.echo(f"trial {slot.number}/{len(plan_slots)}: {slot.instruction}")
                 try:
-                    _run_one(ledger, session, slot, yes, quiet, data_dir)
+                    _run_one(ledger, session, slot, yes, quiet, data_dir, serve_url)
                 except TrialAborted as exc:  # a driver fault: the rig needs a person before anything else runs
                     book.stop(session_id)
                     typer.secho(f"error: {exc}; the session stopped: ogrg session resume {session_id}", err=True,
                                 fg="red")
+                    _offer_recovery(session["rig"], exc)
                     return 1
                 except OgrgError as exc:  # this trial could not run (its row, if any, says why): go on
                     typer.secho(f"error: {exc}", err=True, fg="red")
@@ -184,6 +196,17 @@ def _run_session(book: SessionBook, session_id: str, yes: bool, quiet: bool, dat
     book.finish(session_id)
     typer.echo(f"session {session_id} finished; report: ogrg trials report --session {session_id}")
     return 0
+
+
+def _offer_recovery(rig: str, exc: BaseException) -> None:
+    """After a reflex stopped the arm: offer franky's error recovery (the session itself stays stopped)."""
+    from ogrg_robot.cli.arm import offer_recovery
+    from ogrg_robot.rig import load_config
+
+    try:
+        offer_recovery(load_config(rig), exc)
+    except OgrgError as error:  # the recovery failed too: say so, the session's own message stands
+        typer.secho(f"error: {error}", err=True, fg="red")
 
 
 def _is_sim(rig: str) -> bool:
@@ -202,7 +225,7 @@ def _ask(slot: Slot, total: int) -> str:
 
 
 def _run_one(ledger: SessionLedger, session: dict, slot: Slot, yes: bool, quiet: bool,
-             data_dir: Path | None) -> None:
+             data_dir: Path | None, serve_url: str | None = None) -> None:
     from ogrg_robot.cli.trial import TrialRequest, run_trial_command
 
     options = session["options"]
@@ -212,7 +235,8 @@ def _run_one(ledger: SessionLedger, session: dict, slot: Slot, yes: bool, quiet:
         checkpoint=None if options["checkpoint"] is None else Path(options["checkpoint"]),
         mgn_checkpoint=None if options["mgn_checkpoint"] is None else Path(options["mgn_checkpoint"]),
         inference=inference_config(inference=options["inference"]), dry_run=False, assume_yes=yes, view=False,
-        operator=options["operator"], grounded=None, grasped=None, data_dir=data_dir, no_input=True, quiet=quiet)
+        operator=options["operator"], grounded=None, grasped=None, data_dir=data_dir, no_input=True, quiet=quiet,
+        serve_url=serve_url)
     ledger.last_trial_id = None
     run_trial_command(request, ledger=ledger)
 

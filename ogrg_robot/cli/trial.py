@@ -7,7 +7,7 @@ and ``trials`` are used here, never by the core) and hands both down.
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Callable
 
@@ -33,11 +33,16 @@ from ogrg_robot.cli.options import (
     warn,
     yes_no,
 )
-from ogrg_robot.errors import OgrgError
+from ogrg_robot.cli.serve import SERVE_PORT, Serve, ServePort, serving
+from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.model.inference_config import InferenceConfig
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from ogrg_robot.hardware import RGBDFrame
     from ogrg_robot.loop import Services
+    from ogrg_robot.perception import SceneObject
     from ogrg_robot.rig import Rig, RigConfig
     from ogrg_robot.services import Choice
     from ogrg_robot.sim.spec import SceneSpec
@@ -68,6 +73,7 @@ class TrialRequest:
     sim: bool = False  # a real rig's file run in simulation (its calibrated camera pose)
     no_input: bool = False  # never ask (which object, where several match): refuse instead
     quiet: bool = False  # no live output of the phases
+    serve_url: str | None = None  # --serve: the live view's gRPC server the recording also streams to
 
 
 def trial(
@@ -109,6 +115,8 @@ def trial(
                       "calibration puts it (try a camera placement before the robot).")] = False,
     quiet: Annotated[bool, typer.Option(
         "--quiet", "-q", help="Print no line per phase as the trial runs (for scripts); the verdict still.")] = False,
+    serve: Serve = False,
+    serve_port: ServePort = SERVE_PORT,
 ) -> None:
     """Run one perceive -> ground -> grasp -> verify trial and record it (the inference options as `ogrg eval`'s).
 
@@ -122,10 +130,17 @@ def trial(
                                    input_view=input_view),
         dry_run=dry_run, assume_yes=yes, view=view, operator=operator, grounded=yes_no(grounded, "grounded"),
         grasped=yes_no(grasped, "grasped"), data_dir=data_dir, sim=sim, no_input=no_input, quiet=quiet)
-    try:
-        code = run_trial_command(request)
-    except KeyboardInterrupt as exc:
-        raise interrupted_exit(exc) from exc
+    with serving(serve, serve_port) as live:
+        try:
+            code = run_trial_command(replace(request, serve_url=live))
+        except DriverError as exc:  # an abort after a reflex: offer franky's recovery (as sessions do); then the error
+            from ogrg_robot.cli.arm import offer_recovery
+            from ogrg_robot.rig import load_config
+
+            offer_recovery(load_config(request.rig), exc)
+            raise
+        except KeyboardInterrupt as exc:
+            raise interrupted_exit(exc) from exc
     raise typer.Exit(code)
 
 
@@ -174,7 +189,7 @@ def trial_services(rig: Rig, choice: Choice, request: TrialRequest, ledger: Ledg
 
     def recorder_factory(trial_id: str, metadata: dict) -> TrialRecorder:
         return TrialRecorder(recordings / f"{trial_id}.rrd", trial_id, metadata, urdf_path=panda_urdf_path(),
-                             fk=kinematics.fk, spawn_viewer=request.view)
+                             fk=kinematics.fk, spawn_viewer=request.view, serve_url=request.serve_url)
 
     services = svc.build_services(rig, choice, checkpoint=request.checkpoint, mgn_checkpoint=request.mgn_checkpoint,
                                   inference=request.inference, kinematics=kinematics, ledger=ledger,
@@ -229,9 +244,39 @@ def ignored_words(instruction: str) -> tuple[str, ...]:
         return ()
 
 
-def clarified(instruction: str, rig: Rig, ask: bool) -> str:
+def numbered_picture(frame: RGBDFrame, candidates: Sequence[SceneObject], path: Path) -> Path:
+    """``frame`` saved as a PNG at ``path`` with each candidate's number (1, 2, ...) drawn on it: at the centre of its
+    pixels where the frame has a segmentation (simulation), else where its centre projects."""
+    import cv2
+    import numpy as np
+
+    image = np.ascontiguousarray(frame.rgb[:, :, ::-1])  # OpenCV draws and writes BGR
+    T_camera_base = np.linalg.inv(frame.T_base_camera)
+    k = frame.intrinsics
+    for number, o in enumerate(candidates, 1):
+        rows, cols = (np.nonzero(frame.segmentation == o.instance_id) if frame.segmentation is not None
+                      else (np.zeros(0), np.zeros(0)))
+        if len(rows):
+            v, u = int(round(float(rows.mean()))), int(round(float(cols.mean())))
+        else:
+            p = T_camera_base @ np.array([*o.position, 1.0])
+            u, v = int(round(k.fx * p[0] / p[2] + k.cx)), int(round(k.fy * p[1] / p[2] + k.cy))
+        radius = max(9, frame.rgb.shape[0] // 40)
+        cv2.circle(image, (u, v), radius, (255, 255, 255), -1)
+        cv2.circle(image, (u, v), radius, (0, 0, 0), 2)
+        scale = radius / 16
+        (w, h), _ = cv2.getTextSize(str(number), cv2.FONT_HERSHEY_SIMPLEX, scale, 2)
+        cv2.putText(image, str(number), (u - w // 2, v + h // 2), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 2)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), image):
+        raise OgrgError(f"could not write the picture {path}; check that its folder is writable")
+    return path
+
+
+def clarified(instruction: str, rig: Rig, ask: bool, picture_dir: Path | None = None) -> str:
     """Where ``instruction`` names several objects of a simulated scene and ``ask``: words for the one the user picks
-    from a numbered list; else ``instruction`` (the trial then refuses an ambiguous one in one line)."""
+    from a numbered list (and, with ``picture_dir``, a picture of the frame with the numbers on it); else
+    ``instruction`` (the trial then refuses an ambiguous one in one line)."""
     if not ask or rig.truth is None:  # real rigs: the candidates would have to come from perception
         return instruction
     from ogrg_robot.language import clarify
@@ -247,6 +292,11 @@ def clarified(instruction: str, rig: Rig, ask: bool) -> str:
     typer.echo(f"'{instruction}' matches {len(found)} objects:")
     for number, o in enumerate(found, 1):
         typer.echo(f"  {number}: the {catalog.get(o.name).category} ({clarify.where_said(o.position)})")
+    if picture_dir is not None:
+        import time
+
+        path = numbered_picture(rig.camera.capture(), found, picture_dir / f"clarify-{time.strftime('%Y%m%d-%H%M%S')}.png")
+        typer.echo(f"picture with the numbers: {path}")
     number = 0
     while not 1 <= number <= len(found):
         number = typer.prompt(f"which one? (1-{len(found)})", type=int)
@@ -298,7 +348,8 @@ def _run_on_rig(request: TrialRequest, config: RigConfig, choice: Choice, ledger
         if rig.is_real:
             typer.echo(f"speed scale {rig.config.speed_scale:.2f}; workspace {rig.config.workspace.lo} .. "
                        f"{rig.config.workspace.hi} m" + ("; DRY RUN: no motion" if request.dry_run else ""))
-        instruction = clarified(request.instruction, rig, ask=not request.no_input and sys.stdin.isatty())
+        instruction = clarified(request.instruction, rig, ask=not request.no_input and sys.stdin.isatty(),
+                                picture_dir=root / "clarify")
         outcome = run_trial(rig, services, instruction, dry_run=request.dry_run,
                             scene_id=f"{request.scene}:{request.seed}")
         if rig.truth is not None and outcome.target is not None:

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.hardware import Arm, Gripper
 from ogrg_robot.motion.pick import GripperCommand, Move, PickPlan, Verify
 
@@ -37,15 +38,24 @@ def execute_plan(
     puts the arm at the move's last configuration ``q`` (simulated data generation).
     ``recorder`` logs the measured joint states of each move and each gripper command.
     ``before_release()`` is called before the gripper opens at the hand-over ("release"): it
-    returns when the operator has taken hold of the object.
+    returns when the operator has taken hold of the object. A guarded move (the descent) that stopped at
+    contact ends there: the gripper closes where it stands and the next move is planned again from there.
     """
     seen: list[int] = []
+    stopped_at_contact = False  # the last move was guarded and stopped before its end: the next starts from there
     for step in plan.steps:
         if isinstance(step, Move):
             if teleport_approach is not None and step.label == "approach":
                 teleport_approach(step.trajectory.q[-1])
                 continue
-            result = arm.follow(step.trajectory)
+            trajectory = step.trajectory
+            if stopped_at_contact and plan.rejoin is not None:
+                try:
+                    trajectory = plan.rejoin(trajectory, arm.joint_state().q)
+                except OgrgError as exc:  # the arm stands at contact, holding: a fault of this trial, stop here
+                    raise DriverError(str(exc)) from None
+            result = arm.follow(trajectory)
+            stopped_at_contact = result.contact
             if recorder is not None:
                 recorder.log_joint_states(result.states, step.label)
         elif isinstance(step, GripperCommand):

@@ -16,7 +16,9 @@ Safety checks, on both yaw candidates of the grasp (the gripper is symmetric):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import copy
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Literal, Union
 
 import numpy as np
@@ -65,6 +67,9 @@ class PickPlan:
     T_base_grasp_used: np.ndarray  # the grasp pose planned for (the given one or turned by pi)
     q_grasp: np.ndarray  # (7,) joint angles at the grasp
     notes: list[str] = field(default_factory=list)  # e.g. which yaw was kept and why
+    # After a guarded move stopped at contact: the next move (the lift) planned again from where the arm stands,
+    # ``rejoin(next_trajectory, q_now)``; it raises OgrgError when no safe lift starts there.
+    rejoin: Callable[[JointTrajectory, np.ndarray], JointTrajectory] | None = None
     ok = True
 
     def trajectories(self) -> list[JointTrajectory]:
@@ -108,6 +113,7 @@ def plan_pick(
     restarts: int = 8,
     dt: float = 0.004,
     collision: CollisionChecker | None = None,
+    guard_force_n: float | None = None,
 ) -> PickPlan | PlanFailure:
     """Plan the whole pick for a tool pose ``T_base_grasp`` (4x4, base frame, see kinematics' axes).
 
@@ -121,6 +127,10 @@ def plan_pick(
 
     ``collision``: whole-arm collision checking of every move (None: only the tool point and the
     fingertips are checked, as in data generation).
+
+    ``guard_force_n`` marks the descent as a guarded move (``JointTrajectory.guard_force_n``): the arm stops
+    at that contact force and the gripper closes there; None: contact during the descent is a fault. A rig's
+    value is ``rig.config.contact.guard`` (its ``[contact]`` section).
     """
     T_base_grasp = np.asarray(T_base_grasp, dtype=float)
     q_start = np.asarray(q_start, dtype=float)
@@ -166,7 +176,7 @@ def plan_pick(
     failures = []
     for T, ik in sorted(candidates, key=preference):
         try:
-            plan = planner.plan(T, ik, q_start, home_q, handover_q, pregrasp_height, lift_height)
+            plan = planner.plan(T, ik, q_start, home_q, handover_q, pregrasp_height, lift_height, guard_force_n)
         except _Infeasible as exc:
             failures.append(str(exc))
             continue
@@ -304,7 +314,8 @@ class _PickPlanner:
         )
 
     # ---- the plan -----------------------------------------------------------------------
-    def plan(self, T_grasp, ik_grasp, q_start, home_q, handover_q, pregrasp_height, lift_height) -> PickPlan:
+    def plan(self, T_grasp, ik_grasp, q_start, home_q, handover_q, pregrasp_height, lift_height,
+             guard_force_n: float | None = None) -> PickPlan:
         if not ik_grasp.success:
             self.solve_failed(ik_grasp, "grasp pose")
         q_grasp = ik_grasp.q
@@ -323,11 +334,29 @@ class _PickPlanner:
             self.check_pose(self.kin.fk(handover_q), "hand-over pose")
         self.check_pose(self.kin.fk(home_q), "home pose")
         held = self.held_box(T_grasp)
+        approach = self.move(q_start, q_pre, "approach")  # checked first: a failure names the first move that fails
+        descend = replace(self.vertical_move(q_pre, q_grasp, T_pre, T_grasp, "descend"), guard_force_n=guard_force_n)
+
+        def rejoin(trajectory: JointTrajectory, q_now: np.ndarray) -> JointTrajectory:
+            """The lift again, on the vertical line from where the descent stopped (above the planned grasp).
+
+            That line is part of the checked lift's, so its collision check stands; the fingertips may rest on the
+            table (what stopped the descent), so the floor margin is what they have now."""
+            q_end = np.asarray(trajectory.q[-1], dtype=float)
+            T_now = self.kin.fk(q_now)
+            tips_z = float(self.kin.fingertip_points(T_now)[:, 2].min())
+            lifting = copy.copy(self)
+            lifting.collision = None
+            lifting.ws = replace(self.ws, floor_margin=min(self.ws.floor_margin, tips_z - self.ws.table_z - 1e-4))
+            try:
+                return lifting.vertical_move(q_now, q_end, T_now, self.kin.fk(q_end), trajectory.label)
+            except _Infeasible as exc:
+                raise OgrgError(f"no safe {trajectory.label} from where the arm stopped at contact: {exc}") from None
 
         steps: list[PlanStep] = [
             GripperCommand("open", "open"),
-            Move(self.move(q_start, q_pre, "approach"), "approach"),
-            Move(self.vertical_move(q_pre, q_grasp, T_pre, T_grasp, "descend"), "descend"),
+            Move(approach, "approach"),
+            Move(descend, "descend"),
             GripperCommand("close", "grasp"),
             Move(self.vertical_move(q_grasp, q_lift, T_grasp, T_lift, "lift", held), "lift"),
             Verify("verify", lift_height=lift_height),
@@ -335,7 +364,7 @@ class _PickPlanner:
             GripperCommand("open", "release"),
             Move(self.move(handover_q, home_q, "home"), "home"),
         ]
-        return PickPlan(steps=steps, T_base_grasp_used=T_grasp.copy(), q_grasp=q_grasp.copy())
+        return PickPlan(steps=steps, T_base_grasp_used=T_grasp.copy(), q_grasp=q_grasp.copy(), rejoin=rejoin)
 
     def solve_failed(self, result, what: str) -> None:
         raise _Infeasible(

@@ -6,7 +6,7 @@ import numpy as np
 
 from ogrg_robot.errors import DriverError
 from ogrg_robot.hardware import Arm, FollowResult, JointState, JointTrajectory
-from ogrg_robot.sim.world import SimWorld
+from ogrg_robot.sim.world import FINGER_LINK_NAMES, SimWorld
 
 RECORD_PERIOD = 0.01  # s of simulated time between recorded joint states
 # A joint further than this from where the trajectory wants it means the arm is blocked
@@ -15,6 +15,7 @@ MAX_TRACKING_ERROR = 0.03  # rad (free motion at the Panda's top speed lags abou
 FINAL_TOLERANCE = 2e-3  # rad: follow() returns once every joint is this close to the end point
 END_BLOCKED_ERROR = 0.01  # rad still missing after the settle time: pressed against something
 FINAL_SETTLE_MAX = 0.25  # s of simulated time allowed to reach FINAL_TOLERANCE after the last sample
+TOOL_LINK_NAMES = ("panda_hand", *FINGER_LINK_NAMES)  # what a guarded move feels contact on
 
 
 class SimArm(Arm):
@@ -33,6 +34,18 @@ class SimArm(Arm):
         self.max_tracking_error = float(max_tracking_error)
         self.record_period = float(record_period)
         self.final_tolerance = float(final_tolerance)
+        self._tool_links = [world.link_index(name) for name in TOOL_LINK_NAMES]
+
+    def tool_contact_force(self) -> float:
+        """Sum of the normal forces (N) on the hand and fingers from anything else (the table, an object), as of
+        the last physics step: the simulated equivalent of the real arm's external force estimate."""
+        p, world = self.world._p, self.world
+        total = 0.0
+        for link in self._tool_links:
+            for contact in p.getContactPoints(bodyA=world.robot_id, linkIndexA=link, physicsClientId=world.client):
+                if contact[2] != world.robot_id:  # bodyB: not the arm's own links
+                    total += float(contact[9])  # normalForce
+        return total
 
     def joint_state(self) -> JointState:
         return JointState(q=self.world.arm_q(), dq=self.world.arm_dq(), timestamp=self.world.time)
@@ -41,6 +54,16 @@ class SimArm(Arm):
         """Hold the arm where it is now (the sim arm stops instantly)."""
         self.world.hold_arm()
 
+    def _touched(self, trajectory: JointTrajectory) -> bool:
+        return trajectory.guard_force_n is not None and self.tool_contact_force() > trajectory.guard_force_n
+
+    def _stopped_at_contact(self, result: FollowResult) -> FollowResult:
+        """A guarded move met something: it ends here, at rest (as franky's stop reaction brakes the real arm)."""
+        self.stop()
+        result.contact = True
+        result.states.append(self.joint_state())
+        return result
+
     def follow(self, trajectory: JointTrajectory) -> FollowResult:
         """Step the world through ``trajectory``, resampled to the physics time step.
 
@@ -48,7 +71,8 @@ class SimArm(Arm):
         more than ``max_tracking_error`` or is still END_BLOCKED_ERROR short of the end
         point after a short settle (the arm is blocked), or when the trajectory does not
         start where the arm is. Any exception (Ctrl-C included) leaves the arm
-        holding where it is and propagates.
+        holding where it is and propagates. A guarded move (``guard_force_n``) instead stops
+        where the tool's contact force exceeds the guard and returns with ``contact`` set.
         """
         world = self.world
         times = np.asarray(trajectory.times, dtype=float)
@@ -76,6 +100,8 @@ class SimArm(Arm):
                 dq_target = _interp(t, times, dq_path)
                 world.command_arm(q_target, dq_target)
                 world.step()
+                if self._touched(trajectory):
+                    return self._stopped_at_contact(result)
                 q = world.arm_q()
                 error = np.abs(q - q_target)
                 if error.max() > self.max_tracking_error:
@@ -96,6 +122,8 @@ class SimArm(Arm):
                 if np.abs(world.arm_q() - q_end).max() <= self.final_tolerance:
                     break
                 world.step()
+                if self._touched(trajectory):
+                    return self._stopped_at_contact(result)
             error = np.abs(world.arm_q() - q_end)
             if error.max() > END_BLOCKED_ERROR:
                 j = int(error.argmax())
