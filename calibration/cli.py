@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     from calibration.board import BoardSpec
     from calibration.collect import Collection, Sampler
     from calibration.file import Calibration
+    from calibration.safety import CalibrationMotion
     from calibration.sim_board import SimBoard
     from calibration.solve import HandEyeResult
     from ogrg_robot.motion.kinematics import ArmKinematics
@@ -31,7 +32,7 @@ if TYPE_CHECKING:
 app = typer.Typer(
     invoke_without_command=True,
     no_args_is_help=False,
-    help="Hand-eye calibration of the fixed camera (ChArUco board on the gripper).",
+    help="Hand-eye calibration of the fixed camera (a ChArUco board on a rigid plate on the flange).",
 )
 
 SIM_CAMERA_SIZE = (1280, 960)  # the simulated camera's default 320x240 is too coarse for 0.2 degrees
@@ -108,13 +109,24 @@ def run_calibration(
     input: Callable[[str], str] = input,  # noqa: A002
     assume_yes: bool = False,
 ) -> CalibrationRun:
-    """Open the rig, collect samples, solve, write the calibration file, optionally verify.
+    """Open the rig, collect samples, solve, keep the calibration (dated, never overwriting one), optionally verify.
 
-    On a real rig the automatic mode asks before the first motion unless ``assume_yes``.
+    On a real rig the operator is asked (``input``) before the first automatic motion in every mode: the
+    automatic collection, or the verification after a manual one; ``assume_yes`` skips the question. Every
+    motion's path gets the trial's checks (calibration/safety.py). Declining the automatic collection raises
+    OgrgError before anything moved; declining the verification keeps the calibration unverified, with a note.
     """
     from calibration.collect import Sampler, collect_automatic, collect_manual, move_to
     from calibration.detect import BoardDetector
-    from calibration.file import Calibration, Residuals, default_calibration_path, save_calibration
+    from calibration.file import (
+        Calibration,
+        Residuals,
+        default_calibration_path,
+        is_calibration_folder,
+        keep_calibration,
+        save_calibration,
+    )
+    from calibration.safety import CalibrationMotion, MotionDeclined
     from calibration.solve import pose_error, solve_hand_eye
     from ogrg_robot.hardware import RGBDFrame
     from ogrg_robot.motion.kinematics import ArmKinematics
@@ -131,9 +143,16 @@ def run_calibration(
         rig = open_rig(config, seed=seed, camera_size=camera_size, T_base_camera=sim_T_base_camera)
     notes: list[str] = []
     try:
-        kin = ArmKinematics()
+        kin = ArmKinematics.for_rig(config.tool, config.is_real)  # the gripper as mounted, as trials plan with
         limits = limits_for(rig.arm.model)
+
+        def ask(question: str) -> bool:
+            return input(f"{question} [y/N] ").strip().lower() in ("y", "yes")
+
+        motion = CalibrationMotion.for_rig(config, kin, ask if config.is_real and not assume_yes else None)
         capture: Callable[[], RGBDFrame] | None = None
+        clock: Callable[[], float] = time.monotonic  # the simulated rig's own time below: its arm moves only as it steps
+        wait: Callable[[float], None] = time.sleep
         if isinstance(rig, SimRig):
             from calibration.sim_board import SimBoard
 
@@ -144,24 +163,28 @@ def run_calibration(
                 sim_board.sync()
                 return rig.camera.capture()
 
-            move_to(rig, sim_start_configuration(rig, sim_board, kin, limits), limits, kin,
-                    config.workspace.table_z, label="to the calibration start pose")
+            world = rig.world
+
+            def step_for(seconds: float) -> None:  # the simulated arm settles only while the world steps
+                world.step(max(1, round(seconds / world.time_step)))
+
+            clock, wait = (lambda: world.time), step_for
+
+            move_to(rig, sim_start_configuration(rig, sim_board, kin, limits), limits, motion,
+                    label="to the calibration start pose")
         else:
             board = rig_board(config)
         detector = BoardDetector(board, rig.camera.intrinsics)
-        sampler = Sampler(rig, detector, kin, capture=capture, settle_s=0.5 if config.is_real else 0.0)
+        sampler = Sampler(rig, detector, kin, capture=capture, settle_s=0.5 if config.is_real else 0.1,
+                          clock=clock, wait=wait)
         log(f"calibrating rig '{config.name}' with {board.describe()}")
         if manual:
             collection = collect_manual(rig, sampler, poses, input=input, log=log)
         else:
-            if config.is_real and not assume_yes:
-                answer = input(
-                    f"The arm will move by itself through about {poses + 7 + verify} poses around where it stands now "
-                    f"(speed scale {config.speed_scale:g}); keep clear and keep the stop button at hand. Start? [y/N] "
-                )
-                if answer.strip().lower() not in ("y", "yes"):
-                    raise OgrgError("calibration cancelled before the first motion")
-            collection, _planner = collect_automatic(rig, sampler, limits, poses, seed=seed, log=log)
+            motion.question = (f"The arm will move by itself through about {poses + 7 + verify} poses around where it "
+                               f"stands now (speed scale {config.speed_scale:g}); keep clear and keep the stop button "
+                               "at hand. Start?")
+            collection, _planner = collect_automatic(rig, sampler, limits, motion, poses, seed=seed, log=log)
         for s in collection.rejected:
             notes.append(f"sample {s.label} rejected: {s.reason}")
         result = solve_hand_eye(collection.accepted, board, rig.camera.intrinsics)
@@ -186,6 +209,7 @@ def run_calibration(
             sample_count=result.sample_count,
             T_gripper_board=result.T_gripper_board,
             gripper_frame=kin.tool_frame,
+            camera_serial=str(getattr(rig.camera, "serial", None) or ("sim" if not config.is_real else "")),
             methods=[
                 {"method": m.method, "score_mm": m.score_mm, "spread_mm": m.spread_mm, "spread_deg": m.spread_deg}
                 for m in result.methods
@@ -194,26 +218,43 @@ def run_calibration(
         truth_error = None
         if not config.is_real:
             truth_error = pose_error(result.T_base_camera, rig.camera.T_base_camera)
-        path = Path(out) if out is not None else (Path(config.calibration) if config.calibration is not None
-                                                   else default_calibration_path(config.name, data_dir))
-        save_calibration(cal, path)  # before verifying: a failed verification must not lose the result
+        target = Path(out) if out is not None else (Path(config.calibration) if config.calibration is not None
+                                                     else default_calibration_path(config.name, data_dir))
+        # Before verifying: a failed verification must not lose the result. An earlier calibration is kept.
+        path = keep_calibration(cal, target)
         verify_report = None
         if verify > 0:
-            verify_report = verify_calibration(rig, sampler, limits, result.T_base_camera, result.T_gripper_board,
-                                               verify, seed=seed + 1, log=log)
-            cal.verify = verify_report
-            save_calibration(cal, path)
-        if config.is_real and (config.calibration is None or Path(config.calibration).resolve() != path.resolve()):
-            notes.append(f"add  calibration = \"{path}\"  to {config.source} so trials use this calibration")
+            if manual:
+                motion.question = (f"The arm will now move by itself to {verify} fresh poses around where it stands "
+                                   f"(speed scale {config.speed_scale:g}) to verify the calibration; let go of it, "
+                                   "keep clear and keep the stop button at hand. Start?")
+            try:
+                verify_report = verify_calibration(rig, sampler, limits, motion, result.T_base_camera,
+                                                   result.T_gripper_board, verify, seed=seed + 1, log=log)
+            except MotionDeclined:
+                notes.append("verification skipped: the operator declined the motion (the calibration is unverified)")
+            if verify_report is not None:
+                cal.verify = verify_report
+                save_calibration(cal, path)
+        problems = cal.above_acceptable()
+        if problems:
+            notes.append(f"NOT ACCEPTABLE: {'; '.join(problems)}; check that the board plate is rigid and tightly "
+                         "mounted and the camera stand does not move, then recalibrate")
+        folder = path.parent if is_calibration_folder(target) else path
+        if config.is_real and (config.calibration is None or Path(config.calibration).resolve() != folder.resolve()):
+            notes.append(f"add  calibration = \"{folder}\"  to {config.source} so trials use this calibration")
     finally:
         rig.close()
     return CalibrationRun(cal, path, collection, result, time.perf_counter() - t0, truth_error, verify_report, notes)
 
 
-def verify_calibration(rig: Rig, sampler: Sampler, limits: ArmLimits, T_base_camera: np.ndarray,
-                       T_gripper_board: np.ndarray, n: int, seed: int = 1,
+def verify_calibration(rig: Rig, sampler: Sampler, limits: ArmLimits, motion: CalibrationMotion,
+                       T_base_camera: np.ndarray, T_gripper_board: np.ndarray, n: int, seed: int = 1,
                        log: Callable[[str], None] = print) -> dict[str, float]:
-    """Move to ``n`` fresh poses; compare the board pose predicted by the calibration with the one seen."""
+    """Move to ``n`` fresh poses; compare the board pose predicted by the calibration with the one seen.
+
+    ``motion`` asks before the first move (MotionDeclined: nothing moved) and checks every path, the board's
+    corners included."""
     from calibration.collect import ViewPlanner, move_to
     from calibration.detect import BoardObservation
     from calibration.solve import inv, pose_error
@@ -223,9 +264,10 @@ def verify_calibration(rig: Rig, sampler: Sampler, limits: ArmLimits, T_base_cam
                           T_gripper_board, workspace=rig.config.workspace)
     q_start = np.asarray(rig.arm.joint_state().q, dtype=float)
     table_z = rig.config.workspace.table_z
+    motion.board, motion.T_gripper_board = sampler.detector.board, T_gripper_board
     errors = []
     for i, q in enumerate(planner.plan(q_start, n, np.random.default_rng(seed + 1000), table_z=table_z)):
-        move_to(rig, q, limits, kin, table_z, label=f"verification pose {i + 1}")
+        move_to(rig, q, limits, motion, label=f"verification pose {i + 1}")
         s = sampler.sample(f"verify {i + 1}")
         if not isinstance(s.result, BoardObservation):
             log(f"verify {i + 1}: rejected: {s.reason}")
@@ -237,7 +279,7 @@ def verify_calibration(rig: Rig, sampler: Sampler, limits: ArmLimits, T_base_cam
         deg = pose_error(predicted, seen)[1]
         errors.append((mm, deg))
         log(f"verify {i + 1}: predicted board centre off by {mm:.2f} mm, orientation by {deg:.3f} deg")
-    move_to(rig, q_start, limits, kin, table_z, label="back from verification")
+    move_to(rig, q_start, limits, motion, label="back from verification")
     if not errors:
         raise OgrgError("no verification pose saw the board; the calibration may be wrong: recalibrate")
     e = np.array(errors)
@@ -257,6 +299,11 @@ def format_run(run: CalibrationRun) -> str:
     for m in r.methods:
         lines.append(f"  {m.method:<11} {m.score_mm:7.2f} mm   ({m.spread_mm:.2f} mm, {m.spread_deg:.3f} deg)"
                      + ("   <- kept" if m.method == r.method else ""))
+    from calibration.file import ACCEPTABLE_REPROJECTION_PX, ACCEPTABLE_SPREAD_MM, ACCEPTABLE_VERIFY_MM
+
+    lines.append(f"acceptable: reprojection <= {ACCEPTABLE_REPROJECTION_PX:g} px, board spread <= "
+                 f"{ACCEPTABLE_SPREAD_MM:g} mm, verify error <= {ACCEPTABLE_VERIFY_MM:g} mm (mean on fresh poses): "
+                 + ("NOT MET" if run.calibration.above_acceptable() else "met"))
     lines.extend(run.notes)
     if run.verify:
         v = run.verify
@@ -273,9 +320,11 @@ def calibrate(
     ctx: typer.Context,
     rig: str = typer.Option("sim", "--rig", help="'sim' for the simulated Panda, or a rig TOML file."),
     poses: int = typer.Option(15, "--poses", min=4, help="Calibration poses (automatic) or captures (manual)."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Calibration file to write (.toml or .json); default: "
-                                       "the rig file's calibration entry, else <data dir>/calibrations/<rig>.toml."),
-    verify: bool = typer.Option(False, "--verify", help="Then move to fresh poses and report the predicted-board error."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Calibration file (.toml, .json) or folder to write into; "
+                                       "default: the rig file's calibration entry, else <data dir>/calibrations/<rig>/. "
+                                       "Earlier calibrations are kept by date."),
+    verify: bool = typer.Option(False, "--verify", help="Then move to fresh poses and report the predicted-board error "
+                                "(part of the procedure: docs/real-rig.md)."),
     verify_poses: int = typer.Option(3, "--verify-poses", min=1, help="How many fresh poses --verify uses."),
     manual: bool = typer.Option(False, "--manual", help="Place the arm by hand (guiding mode) and press Enter to capture."),
     seed: int = typer.Option(0, help="Seed of the pose planner (and of the simulated rig)."),

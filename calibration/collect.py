@@ -6,6 +6,11 @@ makes a few small rotations about the tool axes to get a rough calibration, then
 two axes and spins about the line of sight, reachable within the joint limits (with a
 margin), its corners and the fingertips clear of the table, the tool inside the rig's
 workspace. It moves through them with jerk-limited joint moves and captures at each.
+Every move goes through ``CalibrationMotion`` (calibration/safety.py): the operator is
+asked once before the first one, and each path gets the trial's checks.
+
+A sample is taken only when the arm is still: its joints must rest (``Sampler.still_dq``)
+before the capture, and not have moved by the end of it.
 
 Manual mode (``collect_manual``) is for real rigs: the operator puts the arm in guiding
 mode, places it, and presses Enter to capture; ``input`` is a parameter so it is testable.
@@ -21,6 +26,7 @@ import numpy as np
 
 from calibration.board import BoardSpec
 from calibration.detect import BoardDetector, BoardObservation, Rejection, project
+from calibration.safety import TABLE_CLEARANCE, CalibrationMotion
 from calibration.solve import HandEyeSample, inv, make_T, solve_hand_eye
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
@@ -30,7 +36,6 @@ if TYPE_CHECKING:
     from ogrg_robot.motion.limits import ArmLimits
     from ogrg_robot.rig import Rig, Workspace
 
-TABLE_CLEARANCE = 0.05  # m: board corners and fingertips stay this far above the table
 JOINT_MARGIN = 0.15  # rad: planned poses keep this far from every joint limit
 IMAGE_MARGIN = 0.06  # fraction of the image size the board's outline keeps from the border
 SEED_ROTATIONS_DEG = ((12, 0, 0), (-12, 0, 0), (0, 12, 0), (0, -12, 0), (0, 0, 25), (0, 0, -25))
@@ -89,26 +94,65 @@ class Collection:
         return [s for s in self.samples if not s.ok]
 
 
-class Sampler:
-    """Captures one sample: the arm's measured joint state, its forward kinematics and a detection.
+STILL_DQ = 0.005  # rad/s: every joint slower than this counts as at rest
+MOVED_DURING_CAPTURE = 1e-3  # rad: a joint that moved more than this between before and after the frame
 
-    ``capture`` defaults to ``rig.camera.capture``; the simulated rig passes one that first
-    puts the board where the hand is.
+
+class Sampler:
+    """Captures one sample when the arm is still: the measured joints, their forward kinematics, a detection.
+
+    The arm must rest (every joint under ``still_dq``) for ``settle_s`` before the frame (a real arm rings after
+    a stop; a hand-guided one may still drift), within ``still_timeout_s``; it must not move during the capture.
+    A sample that fails either is kept as a rejection saying so. ``capture`` defaults to
+    ``rig.camera.capture``; the simulated rig passes one that first puts the board where the hand is, and
+    ``clock`` / ``wait`` that read and advance simulated time (its arm moves only while the world steps).
     """
 
     def __init__(self, rig: Rig, detector: BoardDetector, kinematics: ArmKinematics,
-                 capture: Callable[[], RGBDFrame] | None = None, settle_s: float = 0.0) -> None:
+                 capture: Callable[[], RGBDFrame] | None = None, settle_s: float = 0.0,
+                 still_dq: float = STILL_DQ, still_timeout_s: float = 5.0, poll_s: float = 0.02,
+                 clock: Callable[[], float] = time.monotonic, wait: Callable[[float], None] = time.sleep) -> None:
         self.rig = rig
         self.detector = detector
         self.kinematics = kinematics
         self.capture = capture or rig.camera.capture
         self.settle_s = settle_s
+        self.still_dq = still_dq
+        self.still_timeout_s = still_timeout_s
+        self.poll_s = poll_s
+        self.clock = clock
+        self.wait = wait
+
+    def _wait_still(self) -> tuple[np.ndarray, float]:
+        """(q, fastest joint speed) once the arm has rested ``settle_s``, or at the timeout."""
+        deadline = self.clock() + max(self.still_timeout_s, self.settle_s)
+        rest_since: float | None = None
+        while True:
+            state = self.rig.arm.joint_state()
+            q, speed = np.asarray(state.q, dtype=float), float(np.abs(np.asarray(state.dq, dtype=float)).max())
+            now = self.clock()
+            if speed < self.still_dq:
+                rest_since = now if rest_since is None else rest_since
+                if now - rest_since >= self.settle_s:
+                    return q, speed
+            else:
+                rest_since = None
+            if now >= deadline:
+                return q, speed
+            self.wait(self.poll_s)
 
     def sample(self, label: str) -> Sample:
-        if self.settle_s > 0:
-            time.sleep(self.settle_s)  # a real arm rings briefly after a stop
-        q = np.asarray(self.rig.arm.joint_state().q, dtype=float)
+        q, speed = self._wait_still()
+        if speed >= self.still_dq:
+            return Sample(label, q, self.kinematics.fk(q), Rejection(
+                f"the arm did not come to rest (a joint still turns at {speed:.3f} rad/s); hold still, or let go of "
+                "the arm before capturing"))
         frame = self.capture()
+        q_after = np.asarray(self.rig.arm.joint_state().q, dtype=float)
+        moved = float(np.abs(q_after - q).max())
+        if moved > MOVED_DURING_CAPTURE:
+            return Sample(label, q, self.kinematics.fk(q), Rejection(
+                f"the arm moved {moved:.4f} rad during the capture; hold still while capturing"))
         result = self.detector.detect(frame.rgb)
         return Sample(label, q, self.kinematics.fk(q), result)
 
@@ -116,23 +160,20 @@ class Sampler:
 # ----------------------------------------------------------------------------- motion
 
 
-def move_to(rig: Rig, q_goal: np.ndarray, limits: ArmLimits, kinematics: ArmKinematics | None = None,
-            table_z: float | None = None, label: str = "") -> None:
+def move_to(rig: Rig, q_goal: np.ndarray, limits: ArmLimits, motion: CalibrationMotion, label: str = "") -> None:
     """A jerk-limited joint move from the measured state to ``q_goal`` at the rig's speed scale.
 
-    With ``kinematics`` and ``table_z`` the path is checked first: a move whose fingertips
-    would come within TABLE_CLEARANCE / 2 of the table is refused.
+    ``motion`` asks the operator before the first motion and checks the whole path (workspace box, table,
+    board corners, collisions) before it is followed: a refused path raises OgrgError and nothing moves.
     """
     from ogrg_robot.motion.trajectory import plan_joint_move
 
+    label = label or "calibration move"
     q_now = np.asarray(rig.arm.joint_state().q, dtype=float)
     trajectory = plan_joint_move(q_now, np.asarray(q_goal, dtype=float), limits, speed_scale=rig.config.speed_scale,
-                                 label=label or "calibration move")
-    if kinematics is not None and table_z is not None:
-        tips = kinematics.fingertip_points_many(kinematics.tool_poses(trajectory.q[:: max(1, len(trajectory.q) // 40)]))
-        if tips[..., 2].min() < table_z + TABLE_CLEARANCE / 2:
-            raise OgrgError(f"{label or 'calibration move'}: the path would bring the fingertips near the table; "
-                            "start the calibration from a higher pose")
+                                 label=label)
+    motion.check(trajectory, label)
+    motion.allow()
     rig.arm.follow(trajectory)
 
 
@@ -321,6 +362,7 @@ def collect_automatic(
     rig: Rig,
     sampler: Sampler,
     limits: ArmLimits,
+    motion: CalibrationMotion,
     n_poses: int = 15,
     seed: int = 0,
     log: Callable[[str], None] = print,
@@ -341,22 +383,23 @@ def collect_automatic(
         raise OgrgError(f"the camera does not see the board at the start pose ({first.reason}): move the arm so the "
                         "board faces the camera in the middle of its view, then run again")
     for i, q in enumerate(seed_configurations(kin, limits, q_start)):
-        move_to(rig, q, limits, kin, table_z, label=f"seed pose {i + 1}")
+        move_to(rig, q, limits, motion, label=f"seed pose {i + 1}")
         s = sampler.sample(f"seed {i + 1}")
         collection.samples.append(s)
         log(f"seed {i + 1}: " + s.outcome(reprojection=False))
-    move_to(rig, q_start, limits, kin, table_z, label="back to the start pose")
+    move_to(rig, q_start, limits, motion, label="back to the start pose")
     rough = solve_hand_eye(collection.accepted, sampler.detector.board, sampler.detector.intrinsics,
                            drop_outliers=False, do_refine=True)
     planner = ViewPlanner(kin, limits, sampler.detector.board, sampler.detector.intrinsics, rough.X, rough.Y,
                           workspace=rig.config.workspace)
+    motion.board, motion.T_gripper_board = sampler.detector.board, rough.Y  # its corners are checked from now on
     targets = planner.plan(q_start, n_poses, rng, table_z=table_z)
     for i, q in enumerate(targets):
-        move_to(rig, q, limits, kin, table_z, label=f"calibration pose {i + 1}")
+        move_to(rig, q, limits, motion, label=f"calibration pose {i + 1}")
         s = sampler.sample(f"pose {i + 1}")
         collection.samples.append(s)
         log(f"pose {i + 1}/{len(targets)}: " + s.outcome())
-    move_to(rig, q_start, limits, kin, table_z, label="back to the start pose")
+    move_to(rig, q_start, limits, motion, label="back to the start pose")
     return collection, planner
 
 

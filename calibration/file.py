@@ -20,6 +20,12 @@ person can read it. Example::
 
     [residuals]
     reprojection_px = 0.21 ...
+
+Calibrations are kept, never overwritten: `ogrg calibrate` writes each one into the rig's
+calibration folder under its date and camera serial (``2025-01-31T091200Z_123456789012.toml``),
+and a rig file whose ``calibration`` names a folder uses the newest one in it made for that
+rig (by its ``created`` time). A rig file may also pin one file; calibrating onto that file
+moves the old one aside under its date first.
 """
 
 from __future__ import annotations
@@ -41,6 +47,15 @@ from ogrg_robot.hardware import CameraIntrinsics
 from ogrg_robot.rig import CalibrationWarning, CameraCalibration, RigConfig
 
 FORMAT_VERSION = 1
+CALIBRATION_SUFFIXES = (".toml", ".json")
+
+# What an eye-to-hand calibration with a rigid board plate and 15 poses of large tilts reaches; above any of these,
+# find the cause (a board that flexes or slips, too little tilt, a moving camera stand) and recalibrate.
+ACCEPTABLE_REPROJECTION_PX = 1.0  # RMS of the board corners predicted through the robot and the calibration
+ACCEPTABLE_SPREAD_MM = 2.0  # RMS spread of the board in the gripper frame
+ACCEPTABLE_SPREAD_DEG = 0.5
+ACCEPTABLE_VERIFY_MM = 3.0  # mean error of the predicted board centre on fresh poses (`--verify`)
+ACCEPTABLE_VERIFY_DEG = 0.5
 
 
 @dataclass
@@ -89,6 +104,7 @@ class Calibration:
     distortion: list[float] = field(default_factory=list)
     methods: list[dict] = field(default_factory=list)  # each method's consistency, for the record
     verify: dict | None = None  # `ogrg calibrate --verify` figures, when run
+    camera_serial: str = ""  # the camera it was made with ("" when the driver reports none)
     path: Path | None = None  # the file it was read from
 
     def age_days(self, now: datetime | None = None) -> float:
@@ -101,7 +117,24 @@ class Calibration:
             f"{self.mode} calibration of rig '{self.rig}' from {self.sample_count} samples ({self.method}"
             f"{' + refinement' if self.refined else ''}): reprojection {r.reprojection_px:.2f} px, "
             f"board spread {r.spread_mm:.2f} mm / {r.spread_deg:.3f} deg, made {self.created:%Y-%m-%d %H:%M} UTC"
+            + (f" with camera {self.camera_serial}" if self.camera_serial else "")
         )
+
+    def above_acceptable(self) -> list[str]:
+        """The residuals (and verification errors) above what a good calibration reaches; empty when none is."""
+        r, out = self.residuals, []
+        if r.reprojection_px > ACCEPTABLE_REPROJECTION_PX:
+            out.append(f"reprojection {r.reprojection_px:.2f} px > {ACCEPTABLE_REPROJECTION_PX:g} px")
+        if r.spread_mm > ACCEPTABLE_SPREAD_MM:
+            out.append(f"board spread {r.spread_mm:.2f} mm > {ACCEPTABLE_SPREAD_MM:g} mm")
+        if r.spread_deg > ACCEPTABLE_SPREAD_DEG:
+            out.append(f"board spread {r.spread_deg:.3f} deg > {ACCEPTABLE_SPREAD_DEG:g} deg")
+        if self.verify:
+            if float(self.verify["mean_mm"]) > ACCEPTABLE_VERIFY_MM:
+                out.append(f"verify error {float(self.verify['mean_mm']):.2f} mm > {ACCEPTABLE_VERIFY_MM:g} mm")
+            if float(self.verify["mean_deg"]) > ACCEPTABLE_VERIFY_DEG:
+                out.append(f"verify error {float(self.verify['mean_deg']):.3f} deg > {ACCEPTABLE_VERIFY_DEG:g} deg")
+        return out
 
 
 # ----------------------------------------------------------------------------- to and from mappings
@@ -134,6 +167,7 @@ def to_dict(cal: Calibration) -> dict:
         "refined": cal.refined,
         "sample_count": cal.sample_count,
         "gripper_frame": cal.gripper_frame,
+        "camera_serial": cal.camera_serial,
     }
     for name in ("T_base_camera", "T_gripper_board", "T_gripper_camera", "T_base_board"):
         if getattr(cal, name) is not None:
@@ -176,6 +210,7 @@ def from_dict(d: dict, where: str = "calibration") -> Calibration:
             distortion=[float(v) for v in (intr or {}).get("distortion", [])],
             methods=[dict(m) for m in d.get("methods", [])],
             verify=dict(d["verify"]) if "verify" in d else None,
+            camera_serial=str(d.get("camera_serial", "")),
         )
     except KeyError as exc:
         raise OgrgError(f"{where} lacks the key {exc}; recalibrate with `ogrg calibrate`") from None
@@ -276,12 +311,53 @@ def load_calibration(path: str | Path) -> Calibration:
     return cal
 
 
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name) or "rig"
+
+
 def default_calibration_path(rig_name: str, root: Path | None = None) -> Path:
-    """``<data dir>/calibrations/<rig>.toml``: where `ogrg calibrate` writes unless told otherwise."""
+    """``<data dir>/calibrations/<rig>/``: the folder `ogrg calibrate` writes into unless told otherwise."""
     from ogrg_robot.paths import calibrations_dir, data_dir
 
-    safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in rig_name) or "rig"
-    return calibrations_dir(root or data_dir()) / f"{safe}.toml"
+    return calibrations_dir(root or data_dir()) / _safe(rig_name)
+
+
+def is_calibration_folder(path: Path) -> bool:
+    """A rig file's ``calibration`` names a folder of dated calibrations unless it names a .toml or .json file."""
+    return path.is_dir() or path.suffix.lower() not in CALIBRATION_SUFFIXES
+
+
+def dated_name(cal: Calibration) -> str:
+    """``2025-01-31T091200Z_<camera serial>.toml``: sorts by date, says which camera."""
+    return f"{cal.created.astimezone(timezone.utc):%Y-%m-%dT%H%M%SZ}_{_safe(cal.camera_serial or 'camera')}.toml"
+
+
+def keep_calibration(cal: Calibration, target: str | Path) -> Path:
+    """Write ``cal`` without losing an earlier one: into the folder ``target`` under its date and camera serial,
+    or onto the file ``target`` after moving the file there aside under that file's own date."""
+    target = Path(target)
+    if is_calibration_folder(target):
+        path = target / dated_name(cal)
+        if path.exists():  # two calibrations within one second: keep both
+            path = path.with_name(f"{path.stem}-{datetime.now(timezone.utc):%f}{path.suffix}")
+        return save_calibration(cal, path)
+    if target.exists():
+        try:
+            created = load_calibration(target).created
+        except OgrgError:  # unreadable: its file time still dates it
+            created = datetime.fromtimestamp(target.stat().st_mtime, timezone.utc)
+        target.replace(target.with_name(f"{target.stem}.{created:%Y-%m-%dT%H%M%SZ}{target.suffix}"))
+    return save_calibration(cal, target)
+
+
+def newest_calibration(folder: Path, rig_name: str) -> Calibration | None:
+    """The newest calibration in ``folder`` made for ``rig_name`` (by its ``created`` time), or None."""
+    if not folder.is_dir():
+        return None
+    found = [load_calibration(p) for p in sorted(folder.iterdir())
+             if p.is_file() and p.suffix.lower() in CALIBRATION_SUFFIXES]
+    mine = [c for c in found if c.rig == rig_name]
+    return max(mine, key=lambda c: c.created) if mine else None
 
 
 # ----------------------------------------------------------------------------- use by a rig
@@ -301,6 +377,16 @@ def calibration_warnings(cal: Calibration, config: RigConfig, now: datetime | No
             f"calibration {cal.path or ''} was made for rig '{cal.rig}', not '{config.name}': "
             f"recalibrate with `ogrg calibrate --rig {config.source or config.name}`"
         )
+    serial = getattr(config.camera.config, "serial", None) if config.camera is not None else None
+    if cal.camera_serial and serial and str(serial) != cal.camera_serial:
+        out.append(
+            f"calibration {cal.path or ''} was made with camera {cal.camera_serial}, but [camera] serial is "
+            f"{serial}: recalibrate with `ogrg calibrate --rig {config.source or config.name}`"
+        )
+    problems = cal.above_acceptable()
+    if problems:
+        out.append(f"calibration {cal.path or ''} is less accurate than a good one ({'; '.join(problems)}): "
+                   f"recalibrate with a rigid board plate (docs/real-rig.md)")
     return [" ".join(w.split()) for w in out]
 
 
@@ -326,12 +412,21 @@ def calibration_for_rig(
             )
         return None
     path = Path(config.calibration)
-    if not path.is_file():
+    if is_calibration_folder(path):
+        newest = newest_calibration(path, config.name)
+        if newest is None:
+            raise OgrgError(
+                f"rig '{config.name}': no calibration for it in {path}: run "
+                f"`ogrg calibrate --rig {config.source or config.name}` (it writes there)"
+            )
+        cal = newest
+    elif not path.is_file():
         raise OgrgError(
             f"rig '{config.name}': calibration file {path} does not exist: run "
             f"`ogrg calibrate --rig {config.source or config.name} --out {path}`"
         )
-    cal = load_calibration(path)
+    else:
+        cal = load_calibration(path)
     if cal.mode != "eye_to_hand":
         raise OgrgError(
             f"calibration file {path} is an {cal.mode} calibration; rig '{config.name}' has a fixed camera: "

@@ -18,6 +18,7 @@ unconnected gripper.
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeVar
@@ -234,9 +235,17 @@ class SerialRelayValve:
 class DhasGripper(Gripper):
     """The DHAS soft gripper on one valve. ``close_when_energised`` says which way the valve closes it.
 
-    ``holding`` uses the valve backend's pressure switch, when one is wired: the switch's
-    level ``holding_when_switch`` means an object is held. Without one it returns None
-    (success then comes from vision or the operator).
+    ``holding`` uses the valve backend's switch input, when one is wired: the switch's
+    level ``holding_when_switch`` means an object is held. Only a sensor that can tell an
+    object from jaws closed on nothing should be wired for it (a jaw position sensor at the
+    closed end, or a pressure switch on the opening line; docs/real-rig.md): a switch on the
+    closing line reaches full pressure either way. Without one it returns None (success
+    then comes from vision or the operator).
+
+    ``check`` reads the valve's output (and the switch) back: a lost link, or an output that
+    no longer matches the command (the terminal's fault reaction reset it), raises
+    ``DriverError``. The trial loop calls it every ``check_period_s`` while the jaws are
+    closed, from a watch thread; a lock keeps its bus traffic apart from ``open``/``close``.
     """
 
     kind = "soft"
@@ -249,22 +258,28 @@ class DhasGripper(Gripper):
         close_when_energised: bool = True,
         max_width: float = 0.08,
         holding_when_switch: bool = True,
+        check_period_s: float = 0.05,
     ) -> None:
         if close_settle_s < 0 or open_settle_s < 0:
             raise OgrgError("DHAS gripper: settle times must be >= 0 s")
+        if not check_period_s > 0:
+            raise OgrgError(f"DHAS gripper: check_period_s must be > 0 s, got {check_period_s}")
         self.valve = valve
         self.close_settle_s = float(close_settle_s)
         self.open_settle_s = float(open_settle_s)
         self.close_when_energised = bool(close_when_energised)
         self.max_width = float(max_width)
         self.holding_when_switch = bool(holding_when_switch)
+        self.check_period_s = float(check_period_s)
         self._closed = False
+        self._bus = threading.Lock()  # one exchange with the valve at a time: the watch thread polls too
 
     def connect(self) -> None:
         self.valve.connect()
         # Learn the jaw's state without switching it: it may be holding something.
         try:
-            energised = self.valve.read()
+            with self._bus:
+                energised = self.valve.read()
         except BaseException:
             self.valve.disconnect()
             raise
@@ -275,13 +290,15 @@ class DhasGripper(Gripper):
         self.valve.disconnect()
 
     def open(self) -> None:
-        self.valve.set(not self.close_when_energised)
-        self._closed = False
+        with self._bus:
+            self.valve.set(not self.close_when_energised)
+            self._closed = False
         time.sleep(self.open_settle_s)
 
     def close(self) -> None:
-        self.valve.set(self.close_when_energised)
-        self._closed = True
+        with self._bus:
+            self.valve.set(self.close_when_energised)
+            self._closed = True
         time.sleep(self.close_settle_s)
 
     @property
@@ -289,10 +306,29 @@ class DhasGripper(Gripper):
         return self._closed
 
     def holding(self) -> bool | None:
-        level = self.valve.read_switch()
+        with self._bus:
+            level = self.valve.read_switch()
         if level is None:
             return None
         return self._closed and level == self.holding_when_switch
+
+    def check(self) -> None:
+        with self._bus:
+            closed = self._closed
+            try:
+                energised = self.valve.read()
+                self.valve.read_switch()  # where one is wired: its input is on the same link
+            except DriverError as exc:
+                raise DriverError(f"lost the link to the gripper's valve: {exc}") from None
+        if energised is None:
+            return  # a relay board cannot be read back: nothing to compare
+        if energised != (closed == self.close_when_energised):
+            state = "energised" if energised else "de-energised"
+            raise DriverError(
+                f"the gripper's valve ({self.valve.describe()}) reads {state} although the jaws were commanded "
+                f"{'closed' if closed else 'open'}: its output was reset (the terminal's fault reaction, or another "
+                "program); set the fault reaction to hold the outputs (docs/real-rig.md)"
+            )
 
     def describe(self) -> str:
         return f"DHAS soft gripper on {self.valve.describe()}"
@@ -310,7 +346,8 @@ class DhasConfig:
     open_settle_s: float = 0.4
     close_when_energised: bool = True
     max_width: float = 0.08  # m
-    holding_when_switch: bool = True  # the pressure switch's level that means "an object is held"
+    holding_when_switch: bool = True  # the switch's level that means "an object is held"
+    check_period_s: float = 0.05  # s between reads of the valve while the jaws hold (a lost link stops the arm)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -343,7 +380,7 @@ class SerialDhasConfig(DhasConfig):
 def _gripper(cls: type[G], valve: Valve, config: DhasConfig) -> G:
     return cls(valve, close_settle_s=config.close_settle_s, open_settle_s=config.open_settle_s,
                close_when_energised=config.close_when_energised, max_width=config.max_width,
-               holding_when_switch=config.holding_when_switch)
+               holding_when_switch=config.holding_when_switch, check_period_s=config.check_period_s)
 
 
 class ModbusDhasGripper(DhasGripper):

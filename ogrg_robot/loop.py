@@ -21,6 +21,7 @@ from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.motion.execute import closed_gripper_warning, execute_plan
 from ogrg_robot.motion.limits import limits_for
 from ogrg_robot.motion.pick import PlanFailure, plan_pick
+from ogrg_robot.motion.watch import GripWatch
 from ogrg_robot.perception import GraspPredictor, Grounder, Grounding, PixelGrasp
 from ogrg_robot.record_sources import rig_clock, scene_objects
 from ogrg_robot.rig import Rig
@@ -241,7 +242,11 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
                              ws, rig.config.speed_scale, np.asarray(rig.config.home_q),
                              None if rig.config.place_q is None else np.asarray(rig.config.place_q),
                              collision=services.kinematics.collision_checker(ws.table_z, rig.config.obstacles,
-                                                                             ws.clearance))
+                                                                             ws.clearance),
+                             # Real rigs only: a finger meeting the table is a handled contact there, not a reflex.
+                             # Simulated figures stay as measured (on the shifted validation cases the guard
+                             # changed none: docs/experiments.md).
+                             guard_force_n=rig.config.contact.guard if rig.is_real else None)
         if isinstance(plan, PlanFailure):
             return _finish(services, outcome, phases, "failed", f"no safe plan: {plan.reason}")
         if recorder is not None:
@@ -252,9 +257,10 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
         refusal, before_release = _real_rig_consent(rig, services, question) if rig.is_real else (None, None)
         if refusal is not None:
             return _finish(services, outcome, phases, "aborted", refusal)
-        with phases("execute"):
+        # The gripper is watched while it holds: a lost valve link stops the arm and aborts with what was lost.
+        with phases("execute"), GripWatch(rig.arm, rig.gripper) as watch:
             truth = rig.truth
-            lifted = execute_plan(plan, rig.arm, rig.gripper, lifted=truth.lifted if truth is not None else None,
+            lifted = execute_plan(plan, watch.arm, rig.gripper, lifted=truth.lifted if truth is not None else None,
                                   stop_at_verify=until_verify, recorder=recorder, before_release=before_release)
         if rig.truth is not None and expected is not None:
             outcome.grasp_success = expected in lifted

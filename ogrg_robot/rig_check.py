@@ -3,12 +3,21 @@
 Every check runs whatever the others found, and nothing here moves the robot or switches
 the gripper: the arm's joints, the gripper's last state (and pressure switch) and one
 camera frame are read, and the calibration file and safety settings are checked.
+
+For a franky arm it also checks this computer's real-time setup itself (libfranka 0.9.x
+only finds a missing one at the first motion) and compares the rig file's ``[tool]`` with
+the end-effector configured in Desk, as the robot reports it (mass, centre of mass,
+flange-to-end-effector transform); for a RealSense camera, its USB type and firmware. A
+check that cannot be made says so and why.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable, TypeVar
+import os
+import resource
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, TypeVar
 
 import numpy as np
 
@@ -33,6 +42,26 @@ DEVICE_FIXES = {
 }
 MIN_VALID_DEPTH = 0.5  # fraction of pixels with a depth reading below which a frame is suspect
 HIGH_SPEED_SCALE = 0.3  # a real rig's first runs should stay below this
+RT_PRIORITY = 99  # libfranka runs its control thread at SCHED_FIFO's highest priority: the rtprio limit must allow it
+# How far Desk's end-effector may differ from [tool] before the check refuses (Desk rounds what it is given).
+EE_MASS_TOLERANCE = 0.05  # kg
+EE_POSITION_TOLERANCE = 0.005  # m: the flange-to-end-effector translation, and the centre of mass
+EE_ROTATION_TOLERANCE_DEG = 2.0
+
+
+def _rtprio_limit() -> int:
+    soft, _hard = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    return RT_PRIORITY if soft == resource.RLIM_INFINITY else int(soft)
+
+
+@dataclass(frozen=True)
+class Host:
+    """Where the real-time checks look; tests point them at files of their own."""
+
+    realtime_file: Path = Path("/sys/kernel/realtime")  # "1" on a PREEMPT_RT kernel
+    kernel_version: Callable[[], str] = field(default=lambda: os.uname().version)
+    rtprio_limit: Callable[[], int] = _rtprio_limit  # RLIMIT_RTPRIO of this process
+    is_root: Callable[[], bool] = field(default=lambda: os.geteuid() == 0)
 
 
 @dataclass
@@ -52,10 +81,14 @@ class CheckResult:
         return "warn" if self.warning else "ok"
 
 
-def check_rig(config: RigConfig, calibration: CalibrationSource | None = None) -> list[CheckResult]:
+def check_rig(config: RigConfig, calibration: CalibrationSource | None = None,
+              host: Host | None = None) -> list[CheckResult]:
     """Check every device and setting of ``config``, and the calibration ``calibration`` gives; never raises
     for what it finds. Without ``calibration`` the calibration is reported as not checked."""
     results = [_check_safety(config)]
+    franky_arm = config.arm is not None and config.arm.driver == "franky"
+    if franky_arm:
+        results.append(check_realtime(config, host or Host()))
     rig: Rig | None = None
     devices: list[Arm | Gripper | Camera] = []
     camera: Camera | None = None
@@ -72,6 +105,10 @@ def check_rig(config: RigConfig, calibration: CalibrationSource | None = None) -
             "camera", config, lambda: build_device("camera", device_spec(config, "camera")), _read_camera)
         results += [arm_result, gripper_result, camera_result]
         devices = [d for d in (arm, gripper, camera) if d is not None]
+        if franky_arm:
+            results.append(check_end_effector(config, arm))
+        if config.camera is not None and config.camera.driver == "realsense":
+            results.append(check_realsense_usb(camera))
     try:
         results.append(_check_calibration(config, calibration, camera))
     finally:
@@ -185,6 +222,125 @@ def _read_camera(camera: Camera, config: RigConfig) -> CheckResult:
         return CheckResult("camera", True, detail, warning="little valid depth: is the lens covered, or the table "
                            "closer than the camera's minimum range?")
     return CheckResult("camera", True, detail)
+
+
+def check_realtime(config: RigConfig, host: Host) -> CheckResult:
+    """A PREEMPT_RT kernel and a real-time priority limit that lets libfranka's control thread run."""
+    enforce = bool(getattr(config.arm.config, "realtime", "enforce") == "enforce") if config.arm else True
+    try:
+        flag = host.realtime_file.read_text().strip()
+    except OSError:
+        flag = ""
+    version = host.kernel_version()
+    rt_kernel = flag == "1" or "PREEMPT_RT" in version
+    detail = (f"{host.realtime_file} = {flag}" if flag else f"no {host.realtime_file}") + f"; kernel version {' '.join(version.split()[:3])}"
+    problems, fixes = [], []
+    if not rt_kernel:
+        problems.append("not a real-time (PREEMPT_RT) kernel")
+        fixes.append("boot a PREEMPT_RT kernel (docs/real-rig.md, 'Install')")
+    limit = host.rtprio_limit()
+    detail += f"; real-time priority limit {limit}"
+    if limit < RT_PRIORITY and not host.is_root():
+        problems.append(f"the real-time priority limit is {limit}, libfranka needs {RT_PRIORITY}")
+        fixes.append(f"add your user to a 'realtime' group with '@realtime - rtprio {RT_PRIORITY}' in "
+                     "/etc/security/limits.conf, then log in again")
+    if not problems:
+        return CheckResult("realtime", True, f"PREEMPT_RT kernel ({detail})")
+    text = f"{'; '.join(problems)} ({detail})"
+    if enforce:
+        return CheckResult("realtime", False, text, "; ".join(fixes) + " (or, to look around without moving fast, "
+                           "set [arm] realtime = \"ignore\")")
+    return CheckResult("realtime", True, text, warning="[arm] realtime = \"ignore\": motions may stutter or abort "
+                       "on this computer; " + "; ".join(fixes))
+
+
+def _franky_state(arm: Arm | None) -> Any:
+    """The franky robot state of a connected FrankyArm (None for any other arm)."""
+    robot = getattr(arm, "_robot", None)  # FrankyArm's session; it has no public accessor for the whole state
+    return None if robot is None else robot.state
+
+
+def check_end_effector(config: RigConfig, arm: Arm | None) -> CheckResult:
+    """The end-effector configured in Desk (the robot state's m_ee, F_x_Cee, F_T_EE) against the rig's [tool]."""
+    from scipy.spatial.transform import Rotation
+
+    from ogrg_robot.motion.geometry import FRANKA_HAND
+
+    tool = config.tool or FRANKA_HAND
+    ours = "[tool]" if config.tool is not None else "the Franka Hand (no [tool] in the rig file)"
+    if arm is None:
+        return CheckResult("end-effector", True, "not checked: the arm did not connect",
+                           warning="run the check again once the arm connects")
+    try:
+        state = _franky_state(arm)
+        if state is None:
+            return CheckResult("end-effector", True, "not checked: the arm does not report its end-effector",
+                               warning="compare Desk's end-effector settings with [tool] by hand")
+        mass = float(state.m_ee)
+        com = np.asarray(state.F_x_Cee, dtype=float)[:3]
+        F_T_EE = np.asarray(state.F_T_EE.matrix, dtype=float)
+    except (AttributeError, RuntimeError) as exc:
+        return CheckResult("end-effector", True, f"not checked: reading the robot state failed ({exc})",
+                           warning="compare Desk's end-effector settings with [tool] by hand")
+    T_tool = tool.T_flange_tcp
+    mismatches = []
+    if abs(mass - tool.mass) > EE_MASS_TOLERANCE:
+        mismatches.append(f"mass: Desk {mass:.3f} kg, {ours} {tool.mass:.3f} kg")
+    if np.abs(com - np.asarray(tool.com)).max() > EE_POSITION_TOLERANCE:
+        mismatches.append(f"centre of mass: Desk {np.round(com, 3).tolist()} m, {ours} {list(tool.com)} m")
+    if np.abs(F_T_EE[:3, 3] - T_tool[:3, 3]).max() > EE_POSITION_TOLERANCE:
+        mismatches.append(f"flange to end-effector: Desk {np.round(F_T_EE[:3, 3], 4).tolist()} m, "
+                          f"{ours} {np.round(T_tool[:3, 3], 4).tolist()} m")
+    angle = float(np.degrees(Rotation.from_matrix(F_T_EE[:3, :3].T @ T_tool[:3, :3]).magnitude()))
+    if angle > EE_ROTATION_TOLERANCE_DEG:
+        mismatches.append(f"flange-to-end-effector rotation differs by {angle:.1f} deg")
+    detail = f"Desk: {mass:.3f} kg, flange to end-effector z {F_T_EE[2, 3]:.4f} m"
+    if mismatches:
+        return CheckResult("end-effector", False, f"Desk's end-effector differs from {ours}: " + "; ".join(mismatches),
+                           "enter the rig file's [tool] (mass, centre of mass, flange-to-tool transform) in Desk under "
+                           "Settings > End effector, or correct [tool] if Desk is right (docs/real-rig.md)")
+    return CheckResult("end-effector", True, f"{detail}: matches {ours}")
+
+
+def check_realsense_usb(camera: Camera | None) -> CheckResult:
+    """The RealSense's USB link (3.x needed for depth and colour at 30 fps) and firmware against librealsense's."""
+    if camera is None:
+        return CheckResult("camera-usb", True, "not checked: the camera did not connect",
+                           warning="run the check again once the camera connects")
+    try:
+        import pyrealsense2 as rs
+    except ImportError:
+        return CheckResult("camera-usb", True, "not checked: pyrealsense2 is not installed")
+    device = getattr(camera, "_device", None)  # given or software devices; else find it by serial
+    if device is None:
+        serial = getattr(camera, "serial", None)
+        found = [d for d in rs.context().query_devices() if d.get_info(rs.camera_info.serial_number) == serial]
+        device = found[0] if found else None
+    if device is None:
+        return CheckResult("camera-usb", True, "not checked: the camera is not on this computer's USB")
+
+    def info(key: Any) -> str | None:
+        return str(device.get_info(key)) if device.supports(key) else None
+
+    usb = info(rs.camera_info.usb_type_descriptor)
+    firmware = info(rs.camera_info.firmware_version)
+    recommended = info(rs.camera_info.recommended_firmware_version)
+    if usb is None:
+        return CheckResult("camera-usb", True, "not checked: the device reports no USB type (a software device)",
+                           warning="on the real camera, `rs-enumerate-devices` shows 'Usb Type Descriptor': it must "
+                           "be 3.x")
+    detail = f"USB {usb}, firmware {firmware or 'unknown'}"
+    if not usb.startswith("3"):
+        return CheckResult("camera-usb", False, f"{detail}: a USB 2 link gives too little bandwidth for depth and colour",
+                           "plug the camera into a USB 3 port with a USB 3 cable (blue port, short cable, no hub)")
+    if firmware and recommended and _version(firmware) < _version(recommended):
+        return CheckResult("camera-usb", True, detail, warning=f"librealsense recommends firmware {recommended}: "
+                           "update it with `rs-fw-update`")
+    return CheckResult("camera-usb", True, detail)
+
+
+def _version(text: str) -> tuple[int, ...]:
+    return tuple(int(part) for part in text.split(".") if part.isdigit())
 
 
 def _check_safety(config: RigConfig) -> CheckResult:

@@ -156,3 +156,55 @@ def test_open_rig_puts_the_camera_at_the_calibrated_pose(tmp_path):
         assert len(seen) == 1 and "streams 320x320" in seen[0]
     finally:
         rig.close()
+
+
+def test_calibrations_are_kept_by_date_and_camera_and_the_newest_is_used(tmp_path):
+    from dataclasses import replace
+
+    from calibration.file import keep_calibration
+
+    folder = tmp_path / "calibrations"
+    old = replace(make_calibration(created=NOW - timedelta(days=2)), camera_serial="111")
+    new = replace(make_calibration(created=NOW), camera_serial="222", T_base_camera=np.eye(4))
+    other_rig = replace(make_calibration(rig="other-panda", created=NOW + timedelta(days=1)), camera_serial="333")
+    paths = [keep_calibration(c, folder) for c in (new, old, other_rig)]  # written in any order: none is lost
+    assert [p.name for p in paths] == ["2025-06-01T120000Z_222.toml", "2025-05-30T120000Z_111.toml",
+                                      "2025-06-02T120000Z_333.toml"]
+    assert load_calibration(paths[1]).camera_serial == "111"
+    config = load_config(real_rig_file(tmp_path, 'calibration = "calibrations"'))
+    used = calibration_for_rig(config, now=NOW)
+    assert used.path == paths[0] and np.allclose(used.T_base_camera, np.eye(4))  # the newest for this rig
+
+
+def test_calibrating_onto_a_pinned_file_moves_the_old_one_aside(tmp_path):
+    from dataclasses import replace
+
+    from calibration.file import keep_calibration
+
+    pinned = tmp_path / "cal.toml"
+    keep_calibration(make_calibration(created=NOW - timedelta(days=5)), pinned)
+    keep_calibration(replace(make_calibration(created=NOW), sample_count=20), pinned)
+    assert load_calibration(pinned).sample_count == 20
+    assert load_calibration(tmp_path / "cal.2025-05-27T120000Z.toml").sample_count == 14
+
+
+def test_a_folder_without_a_calibration_for_the_rig_says_how_to_make_one(tmp_path):
+    (tmp_path / "calibrations").mkdir()
+    config = load_config(real_rig_file(tmp_path, 'calibration = "calibrations"'))
+    with pytest.raises(OgrgError, match=r"rig 'lab-panda': no calibration for it in .*calibrations: run `ogrg calibrate"):
+        calibration_for_rig(config, now=NOW)
+
+
+def test_another_camera_or_a_poor_residual_warns(tmp_path):
+    from dataclasses import replace
+
+    bad = replace(make_calibration(), camera_serial="111",
+                  residuals=Residuals(reprojection_px=1.8, pnp_reprojection_px=0.2, spread_mm=0.4, spread_deg=0.05))
+    save_calibration(bad, tmp_path / "cal.toml")
+    path = real_rig_file(tmp_path, 'calibration = "cal.toml"')
+    path.write_text(path.read_text() + 'serial = "999"\n')  # [camera] is the last section
+    seen: list[str] = []
+    calibration_for_rig(load_config(path), now=NOW, warn=seen.append)
+    assert len(seen) == 2
+    assert "made with camera 111, but [camera] serial is 999: recalibrate" in seen[0]
+    assert "less accurate than a good one (reprojection 1.80 px > 1 px)" in seen[1]

@@ -121,6 +121,35 @@ def test_server_gone_is_a_clear_driver_error(server):
     gripper.disconnect()
 
 
+def test_check_reads_the_valve_back_and_names_a_lost_link(server):
+    gripper = _modbus(server, coil=4, pressure_switch=1)
+    gripper.connect()
+    gripper.close()
+    writes_before = len(server.coil_writes)
+    gripper.check()  # the link is up and the output as commanded: nothing to say
+    assert len(server.coil_writes) == writes_before  # a check never switches the valve
+    server.stop()
+    with pytest.raises(DriverError, match=r"^lost the link to the gripper's valve: DHAS valve \(Modbus TCP "
+                                          r"127\.0\.0\.1:\d+ device 1 coil 4\): reading coil 4 failed"):
+        gripper.check()
+    gripper.disconnect()
+
+
+def test_check_names_an_output_the_terminal_reset(server):
+    with _modbus(server, coil=4) as gripper:
+        gripper.close()
+        server.set_coil(4, False)  # the terminal's fault reaction switched the output off: the jaws open
+        with pytest.raises(DriverError, match="reads de-energised although the jaws were commanded closed: its "
+                                              "output was reset .*fault reaction to hold the outputs"):
+            gripper.check()
+
+
+def test_check_period_is_a_rig_file_key(server):
+    assert _modbus(server, coil=0, check_period_s=0.02).check_period_s == 0.02
+    with pytest.raises(OgrgError, match="check_period_s must be > 0 s"):
+        _modbus(server, coil=0, check_period_s=0.0)
+
+
 def test_nothing_listening_is_a_clear_driver_error():
     gripper = modbus_gripper({"host": "127.0.0.1", "port": free_port(), "coil": 0, "timeout_s": 0.5})
     with pytest.raises(DriverError, match="no Modbus TCP server answers at 127.0.0.1"):

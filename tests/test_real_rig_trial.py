@@ -161,34 +161,34 @@ def test_trial_with_motion_runs_the_pick_and_records_the_operators_labels(trial,
     assert row["recording_path"] and Path(row["recording_path"]).is_file()
 
 
-def _watch_the_lift(monkeypatch) -> threading.Event:
-    """An event set once the arm, following the plan's 'lift', reports a joint 0.01 rad from where the lift began
-    (the driver's own joint readings, which its follow loop polls)."""
-    lifting = threading.Event()
-    lift_start: list[np.ndarray] = []
+def watch_move(monkeypatch, label: str, moved_rad: float) -> tuple[threading.Event, list[np.ndarray]]:
+    """An event set once the arm, following the plan's move ``label``, reports a joint ``moved_rad`` from where the
+    move began (the driver's own joint readings, which its follow loop polls); and the move's (start, end)."""
+    moving = threading.Event()
+    ends: list[np.ndarray] = []
     follow, joint_state = FrankyArm.follow, FrankyArm.joint_state
 
     def watched_follow(self, trajectory):
-        if trajectory.label == "lift":
-            lift_start.append(np.asarray(trajectory.q[0], dtype=float))
+        if trajectory.label == label:
+            ends[:] = [np.asarray(trajectory.q[0], dtype=float), np.asarray(trajectory.q[-1], dtype=float)]
         return follow(self, trajectory)
 
     def watched_joint_state(self):
         state = joint_state(self)
-        if lift_start and np.abs(state.q - lift_start[0]).max() > 0.01:
-            lifting.set()
+        if ends and np.abs(state.q - ends[0]).max() > moved_rad:
+            moving.set()
         return state
 
     monkeypatch.setattr(FrankyArm, "follow", watched_follow)
     monkeypatch.setattr(FrankyArm, "joint_state", watched_joint_state)
-    return lifting
+    return moving, ends
 
 
 @pytest.mark.slow
 def test_arm_controller_gone_mid_pick_aborts_the_trial_and_keeps_the_grip(tmp_path, recorded, modbus, monkeypatch):
     from ogrg_robot.errors import DriverError
 
-    lifting = _watch_the_lift(monkeypatch)
+    lifting = watch_move(monkeypatch, "lift", 0.01)[0]
     finished = threading.Event()
     with FrankySim() as own:
         run, data_dir, _ = _trial_runner(tmp_path, recorded, own.host, modbus, monkeypatch)

@@ -41,7 +41,7 @@ def rig_file(tmp_path: Path, text: str = RIG) -> Path:
 def test_the_example_rig_file_loads_into_each_drivers_config():
     config = load_config(EXAMPLE)
     assert config.name == "lab-panda" and config.is_real and config.source == EXAMPLE
-    assert config.calibration == (EXAMPLE.parent / "calibrations" / "lab-panda.toml").resolve()
+    assert config.calibration == (EXAMPLE.parent / "calibrations" / "lab-panda").resolve()  # a folder of dated files
     assert (config.arm.driver, config.gripper.driver, config.camera.driver) == ("franky", "dhas-modbus", "realsense")
     assert config.arm.config == FrankyArmConfig(host="172.16.0.2", model="panda", speed_scale=0.1, realtime="enforce")
     gripper = config.gripper.config
