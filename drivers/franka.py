@@ -10,7 +10,10 @@ they are not used. The arm's own limits are set to the plan's limits for the arm
 rig's speed scale), and a per-waypoint factor stretches a move to the plan's duration.
 Before moving, the driver predicts franky's path with Ruckig (as franky computes it: time
 synchronisation) and refuses a move that would leave the planned path by more than
-``max_path_deviation``.
+``max_path_deviation``. With a ``path_check`` (the trial loop sets one on a real rig: the plan's
+own collision and workspace checks), that predicted path itself, sampled as densely as the
+plan, is checked before anything is sent; a path that would hit something is refused and the
+arm does not move.
 
 Contact: the rig's reflex thresholds go to the robot on connect (franky's ``set_collision_behavior``); a
 guarded move (``JointTrajectory.guard_force_n``, the descent to a grasp) carries a franky reaction that
@@ -25,7 +28,7 @@ import threading
 import time
 from dataclasses import dataclass
 from types import ModuleType
-from typing import TYPE_CHECKING, ClassVar, Literal, NamedTuple
+from typing import TYPE_CHECKING, Callable, ClassVar, Literal, NamedTuple
 
 import numpy as np
 
@@ -39,6 +42,9 @@ REST_SPEED = 1e-6  # rad/s: a trajectory sample slower than this on every joint 
 # franky's own collision thresholds (its Robot's defaults), kept where a rig sets only the other kind
 DEFAULT_COLLISION_TORQUE_NM = 20.0
 DEFAULT_COLLISION_FORCE_N = 30.0
+
+# (franky's predicted joint samples (N, 7) of a move, the move) -> None when clear, else what it would hit
+PathCheck = Callable[[np.ndarray, JointTrajectory], str | None]
 
 
 def _import_franky() -> ModuleType:
@@ -143,6 +149,7 @@ class FrankyArm(Arm):
         self.poll_period_s = float(poll_period_s)
         self.collision_torque_nm = _thresholds(collision_torque_nm, 7, "collision_torque_nm")
         self.collision_force_n = _thresholds(collision_force_n, 6, "collision_force_n")
+        self.path_check: PathCheck | None = None  # franky's predicted path of each move, checked before it is sent
         self._robot: franky.Robot | None = None
         self._lost = False  # the connection dropped: the robot stopped itself, nothing to send
 
@@ -244,13 +251,22 @@ class FrankyArm(Arm):
                 "plan from the arm's current state"
             )
         waypoints = []
+        predicted = [q_path[:1]]  # franky's path, sampled at the planned samples' fractions of each piece
         start = 0
         for end in ends:
             piece = slice(start, end + 1)
-            factor = self._waypoint_factor(q_path[start], q_path[end], times[piece], q_path[piece], label)
+            factor, samples = self._waypoint_factor(q_path[start], q_path[end], times[piece], q_path[piece], label)
             target = franky.JointState(q_path[end].tolist())
             waypoints.append(franky.JointWaypoint(target, relative_dynamics_factor=factor))
+            predicted.append(samples[1:])
             start = end
+        if self.path_check is not None:
+            hit = self.path_check(np.concatenate(predicted), trajectory)
+            if hit is not None:
+                raise DriverError(
+                    f"'{label}' refused before moving: on franky's predicted path {hit}; clear the way (or correct "
+                    "the rig file's [[obstacles]], [workspace]) and plan again"
+                )
         result = FollowResult(states=[self.joint_state()])
         motion = franky.JointWaypointMotion(waypoints)
         touched = self._guard(motion, trajectory.guard_force_n)
@@ -312,8 +328,9 @@ class FrankyArm(Arm):
                 np.asarray(robot.joint_acceleration_limit.get(), dtype=float),
                 np.asarray(robot.joint_jerk_limit.get(), dtype=float))
 
-    def _waypoint_factor(self, q_a, q_b, seg_times, seg_q, label: str) -> float:
-        """The waypoint's dynamics factor that makes franky's move last as long as the planned one.
+    def _waypoint_factor(self, q_a, q_b, seg_times, seg_q, label: str) -> tuple[float, np.ndarray]:
+        """The waypoint's dynamics factor that makes franky's move last as long as the planned one, and franky's
+        path at the planned samples' fractions of the move (as many samples as ``seg_q``).
 
         franky's effective factor is this times the robot's ``speed_scale``; the result is
         at most 1, so the speed cap always holds (a plan faster than the cap runs slower).
@@ -321,7 +338,7 @@ class FrankyArm(Arm):
         v, a, j = self._executed_limits()
         planned = float(seg_times[-1] - seg_times[0])
         if np.allclose(q_a, q_b, atol=1e-9):
-            return 1.0
+            return 1.0, np.asarray(seg_q, dtype=float)
 
         def duration(f: float) -> float:
             return _ruckig_move(q_a, q_b, v * f, a * f, j * f).duration
@@ -346,7 +363,10 @@ class FrankyArm(Arm):
                 f"{self.max_path_deviation:.3f}); plan with the {self.model}'s limits at speed scale <= {cap:g}, "
                 "or raise [arm] max_path_deviation"
             )
-        return min(1.0, f_hi / cap)
+        fractions = (np.asarray(seg_times, dtype=float) - seg_times[0]) / planned
+        samples = np.array([predicted.at_time(s * predicted.duration)[0] for s in fractions], dtype=float)
+        samples[0], samples[-1] = q_a, q_b  # Ruckig's ends are these up to rounding
+        return min(1.0, f_hi / cap), samples
 
     def _settle(self, q_goal: np.ndarray, result: FollowResult, label: str) -> None:
         """Wait until the measured joints are at the goal; the controller lags its command a little."""

@@ -17,10 +17,10 @@ import numpy as np
 from ogrg_robot.canonical import CanonicalView
 from ogrg_robot.errors import DriverError, OgrgError
 from ogrg_robot.grasp.pose import grasp_pose_in_base
-from ogrg_robot.hardware import RGBDFrame
+from ogrg_robot.hardware import JointTrajectory, RGBDFrame
 from ogrg_robot.motion.execute import closed_gripper_warning, execute_plan
 from ogrg_robot.motion.limits import limits_for
-from ogrg_robot.motion.pick import PlanFailure, plan_pick
+from ogrg_robot.motion.pick import Move, PickPlan, PlanFailure, plan_pick
 from ogrg_robot.motion.watch import GripWatch
 from ogrg_robot.perception import GraspPredictor, Grounder, Grounding, PixelGrasp
 from ogrg_robot.record_sources import rig_clock, scene_objects
@@ -257,6 +257,10 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
         refusal, before_release = _real_rig_consent(rig, services, question) if rig.is_real else (None, None)
         if refusal is not None:
             return _finish(services, outcome, phases, "aborted", refusal)
+        # franky plans its own path between the plan's rest points: an arm that can check that path before each
+        # move (FrankyArm.path_check) gets the checks the plan passed, so what franky executes is checked too.
+        if rig.is_real and hasattr(rig.arm, "path_check"):
+            setattr(rig.arm, "path_check", _executed_path_check(plan, services, rig))
         # The gripper is watched while it holds: a lost valve link stops the arm and aborts with what was lost.
         with phases("execute"), GripWatch(rig.arm, rig.gripper) as watch:
             truth = rig.truth
@@ -303,6 +307,35 @@ def _real_rig_consent(rig: Rig, services: Services,
     if warning is not None and (services.confirm is None or not services.confirm(f"{warning}: open it now?")):
         return f"{warning}; it was not opened (empty it by hand, or confirm opening it)", None
     return None, before_release
+
+
+def _executed_path_check(plan: PickPlan, services: Services,
+                         rig: Rig) -> Callable[[np.ndarray, JointTrajectory], str | None]:
+    """The plan's own checks for the path an arm will execute of one of its moves: the tool point in the workspace
+    box, and the collision checker the plan was checked with (arm, tool, table, obstacles; the held object on the
+    moves the planner checked holding it: the lift and the hand-over)."""
+    ws, kin = rig.config.workspace, services.kinematics
+    checker = kin.collision_checker(ws.table_z, rig.config.obstacles, ws.clearance)
+    held = plan.held
+    moves = {id(step.trajectory): step.label for step in plan.steps if isinstance(step, Move)}
+    lo, hi = np.asarray(ws.lo), np.asarray(ws.hi)
+
+    def check(q: np.ndarray, trajectory: JointTrajectory) -> str | None:
+        label = moves.get(id(trajectory))
+        if label is None:  # a lift planned again from a contact stop: on the checked lift's line (PickPlan.rejoin)
+            return None
+        p = kin.tool_poses(q)[:, :3, 3]
+        outside = (p < lo) | (p > hi)
+        if outside.any():
+            i, axis = np.argwhere(outside)[0]
+            return (f"the tool point would leave the workspace box at {'xyz'[axis]}={p[i, axis]:.3f} "
+                    f"(box [{lo[axis]:.2f}, {hi[axis]:.2f}])")
+        contact = checker.first_contact_path(q, held if label in ("lift", "handover") else None)
+        if contact is None:
+            return None
+        return f"{contact.describe()} {100 * contact.sample / max(len(q) - 1, 1):.0f}% of the way"
+
+    return check
 
 
 def _predict_grasp(services: Services, frame: RGBDFrame, grounding: Grounding) -> PixelGrasp | None:

@@ -70,6 +70,7 @@ class PickPlan:
     # After a guarded move stopped at contact: the next move (the lift) planned again from where the arm stands,
     # ``rejoin(next_trajectory, q_now)``; it raises OgrgError when no safe lift starts there.
     rejoin: Callable[[JointTrajectory, np.ndarray], JointTrajectory] | None = None
+    held: HeldBox | None = None  # the held object as the lift and the hand-over were checked with it (None: unchecked)
     ok = True
 
     def trajectories(self) -> list[JointTrajectory]:
@@ -364,7 +365,8 @@ class _PickPlanner:
             GripperCommand("open", "release"),
             Move(self.move(handover_q, home_q, "home"), "home"),
         ]
-        return PickPlan(steps=steps, T_base_grasp_used=T_grasp.copy(), q_grasp=q_grasp.copy(), rejoin=rejoin)
+        return PickPlan(steps=steps, T_base_grasp_used=T_grasp.copy(), q_grasp=q_grasp.copy(), rejoin=rejoin,
+                        held=held)
 
     def solve_failed(self, result, what: str) -> None:
         raise _Infeasible(
