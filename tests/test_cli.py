@@ -181,3 +181,21 @@ def test_an_eval_rows_inference_options_reproduce_in_a_trial(tmp_path, monkeypat
     # The options are not the shipped inference's: its scores on this frame differ.
     shipped = svc.make_grounder("model", None).ground(frame, instruction)
     assert not np.array_equal(shipped.score, a.score)
+
+
+@pytest.mark.slow
+def test_cases_per_setting_puts_that_many_cases_in_every_cell_of_the_grasp_table(tmp_path):
+    import json
+
+    from ogrg_robot.evaluate import PAPER_SETTINGS
+
+    out = tmp_path / "eval.json"
+    proc = run("eval", "--protocol", "paper", "--cases-per-setting", "2", "--seed", "4242", "--grounder", "oracle",
+               "--grasp", "geometric", "--workers", "1", "--json", str(out), data_dir=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    cells = json.loads(out.read_text())["settings"]
+    expected = {f"{bg}/{n}-obj/{kind}" for bg, n, kind in PAPER_SETTINGS}
+    assert set(cells) == expected and all(cell["n"] == 2 for cell in cells.values())
+    refused = run("eval", "--protocol", "grounding", "--cases-per-setting", "2", data_dir=tmp_path)
+    assert refused.returncode == 2 and "--cases-per-setting is for the grasp protocols" in refused.stderr
+    assert len(refused.stderr.strip().splitlines()) == 1

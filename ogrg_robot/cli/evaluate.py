@@ -68,6 +68,9 @@ def evaluate(
         help="paper (the paper's grasp table), mixed, grounding, or phrasings (the held-out instructions written as "
              "people talk: grounded and grasped per phrasing family).")] = "paper",
     cases: Annotated[int, typer.Option(help="Grasp cases (split evenly over the protocol's settings); phrasings: the first N instructions.")] = 1600,
+    cases_per_setting: Annotated[int | None, typer.Option(
+        help="Grasp protocols: this many cases in each setting (the paper's table: 1600 per cell), instead of "
+             "--cases over all of them.")] = None,
     seed: Annotated[int, typer.Option(help="Evaluation seed (scenes differ from the training seeds).")] = 1000,
     scenes: Annotated[Path | None, typer.Option(
         "--scenes", "--data", help="grounding: collected test scenes; phrasings: a phrasing set (default the shipped "
@@ -104,6 +107,8 @@ def evaluate(
     ] = "all",
 ) -> None:
     """Evaluate on the simulated rig (grasp success per setting, grounding oIoU per kind), or RGS on OCID-VLG."""
+    if cases_per_setting is not None:
+        cases = total_cases(protocol, cases_per_setting)
     request = EvalRequest(
         protocol=protocol, cases=cases, seed=seed, scenes=scenes, task=task, grounder=grounder, grasp=grasp,
         checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
@@ -113,6 +118,19 @@ def evaluate(
         workers=default_workers() if workers is None else workers, json_out=json_out, rig=rig, sim=sim, domain=domain,
         vary=vary)
     raise typer.Exit(run_eval_command(request))
+
+
+def total_cases(protocol: str, per_setting: int) -> int:
+    """--cases for ``per_setting`` cases in each of a grasp protocol's settings (cases go round the settings)."""
+    from ogrg_robot.evaluate import PAPER_SETTINGS
+    from ogrg_robot.sim.collect import KINDS
+
+    settings = {"paper": len(PAPER_SETTINGS), "mixed": len(KINDS)}
+    if protocol not in settings:
+        raise OgrgError(f"--cases-per-setting is for the grasp protocols (paper, mixed), not '{protocol}'")
+    if per_setting < 1:
+        raise OgrgError(f"--cases-per-setting {per_setting}: give 1 or more")
+    return per_setting * settings[protocol]
 
 
 def run_eval_command(request: EvalRequest) -> int:
