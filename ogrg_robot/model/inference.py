@@ -4,7 +4,11 @@
 mask probability (``InferenceConfig.mask_threshold``, else the checkpoint's), keep its connected region with the
 highest mean probability (``one_region``, ``region_rule``: an instruction names one object, so a mask split over
 several candidates is narrowed to the likeliest) and map it back to the frame. A Rel instruction is grounded as
-its reference and its target's noun, the relation applied to their positions (``relations``). The flipped
+its reference and its target's noun, the relation applied to their positions (``relations``); so is what only
+people say ("the cup closest to me", "the second bottle from the left", "the tallest box", "between A and B",
+"the fruit"): the noun's regions (``regions``) scored by the language's predicates. Which way an instruction
+takes, and the texts the network is asked, is ``routes.route``: the generator's instructions take the ways they
+always took, with the same texts. The flipped
 test-time views are a wrapper around this grounder (``views.FlipViewsGrounder``), which scores every view in one
 batch and hands the averaged scores to ``ground_scored``. An RGS model also fills ``Grounding.maps`` at the
 frame's size:
@@ -25,17 +29,22 @@ import torch
 from scipy import ndimage
 from scipy.special import expit  # a sigmoid that does not overflow on large logits
 
-from ogrg_robot.errors import OgrgError
+from ogrg_robot import language
+from ogrg_robot.grasp.geometric import mask_position
 from ogrg_robot.hardware import RGBDFrame
+from ogrg_robot.language.query import Between, Relation
 from ogrg_robot.model.config import OGRGConfig
 from ogrg_robot.model.inference_config import DEFAULT_INFERENCE, InferenceConfig
 from ogrg_robot.model.preprocess import FrameTensors, prepare_frame, tokenize, unletterbox
+from ogrg_robot.model.regions import Region, fit_scores, objects_in, table_height
+from ogrg_robot.model.routes import Route, noun_texts, route
 from ogrg_robot.perception import Grounding
 
 MIN_REGION_SHARE = 2.5e-4  # of the frame: a smaller region of the noun's mask is a speck, not a candidate
 
 # How likeliest_region scores each region (InferenceConfig.region_rule).
 REGION_SCORES = {"mean": ndimage.mean, "mass": ndimage.sum}
+TEXTS_PER_BATCH = 4  # a noun asked as each of its categories (up to every one) runs in batches of this many texts
 
 
 @dataclass(frozen=True)
@@ -117,47 +126,94 @@ class OGRGGrounder:
 
     def ground_scored(self, frame: RGBDFrame, instruction: str, scores: Scorer) -> Grounding:
         """The grounding of ``instruction`` with the network's answers from ``scores`` (this grounder's own, or
-        a test-time wrapper's)."""
+        a test-time wrapper's), by the instruction's route (``routes.route``)."""
         if self.check_instruction is not None:
             self.check_instruction(instruction)
-        if self.relations == "geometric":
-            related = self._ground_relation(frame, instruction, scores)
-            if related is not None:
-                return related
-        return self._ground_text(frame, instruction, scores)
+        way = route(instruction, self.relations)
+        if way.query is not None and way.kind != "text":
+            found = self._ground_geometric(frame, way, scores)
+            if found is not None:
+                return found
+        return self._ground_text(frame, way.text, scores)
 
-    def _ground_relation(self, frame: RGBDFrame, instruction: str, scores: Scorer) -> Grounding | None:
-        """A Rel instruction as its reference and target noun, related by their positions; None when
-        ``instruction`` is no Rel instruction or either noun finds nothing (the network's own answer then)."""
-        from ogrg_robot import language
-        from ogrg_robot.grasp.geometric import mask_position
+    def _ground_geometric(self, frame: RGBDFrame, way: Route, scores: Scorer) -> Grounding | None:
+        """The candidate among the noun's regions that the query's position or relation names (the surest
+        region when it says none); None when a reference or every candidate finds nothing (the text route then)."""
+        query = way.query
+        assert query is not None
+        where = query.where
+        references = [where.reference] if isinstance(where, Relation) else \
+            [where.first, where.second] if isinstance(where, Between) else []
+        nouns = [noun_texts(n) for n in references] + [noun_texts(query.noun)]
+        flat = asked(frame, [t for texts in nouns for t in texts], scores)
+        maps, at = [], 0
+        for texts in nouns:  # each noun's maps, in its texts' order
+            maps.append(flat[at : at + len(texts)])
+            at += len(texts)
+        reference_masks: list[np.ndarray] = []
+        p_refs: list[tuple[float, float]] = []
+        for ref_maps in maps[:-1]:
+            mask = self._likeliest_of(ref_maps)
+            if mask is None:
+                return None
+            p = mask_position(frame, mask)
+            if p is None:
+                return None
+            reference_masks.append(mask)
+            p_refs.append((float(p[0]), float(p[1])))
+        # The relation step keeps its own candidates as they always were; the spoken ones drop specks by size and
+        # cut a region that holds several objects.
+        objects = way.kind != "relation"
+        table_z = table_height(frame) if objects else 0.0
+        found = self._candidates(frame, list(zip(nouns[-1], maps[-1])), reference_masks, objects, table_z)
+        if not found:
+            return None
+        fits = fit_scores(query, found, p_refs, frame, table_z)
+        if fits is None:
+            return None
+        best = found[int(np.argmax(fits))]
+        return Grounding(mask=best.mask, score=(best.score * best.mask).astype(np.float32))
 
-        try:
-            query = language.parse(instruction)
-        except OgrgError:
-            return None  # refusing is check_instruction's job; this step only reads what it can parse
-        if not isinstance(query.where, language.Relation):
-            return None
-        reference, target = scores(frame, [f"the {query.where.reference.text()}", f"the {query.noun.text()}"]).scores
-        threshold = self.mask_threshold
-        reference_mask = likeliest_region(reference >= threshold, reference, self.inference.region_rule)
-        p_ref = mask_position(frame, reference_mask)
-        labels, count = ndimage.label(target >= threshold, structure=np.ones((3, 3), dtype=bool))
-        regions, positions = [], []
-        for k in range(1, count + 1):
-            region = labels == k
-            # Specks are no candidates, and neither is the reference itself ("the cup next to the cup").
-            if region.sum() < MIN_REGION_SHARE * region.size or 2 * (region & reference_mask).sum() >= region.sum():
-                continue
-            p = mask_position(frame, region)
-            if p is not None:
-                regions.append(region)
-                positions.append(p)
-        if p_ref is None or not regions:
-            return None
-        fits = language.where_scores(query.where, [tuple(p) for p in positions], tuple(p_ref))
-        best = int(np.argmax(fits))
-        return Grounding(mask=regions[best], score=(target * regions[best]).astype(np.float32))
+    def _likeliest_of(self, maps: list[np.ndarray]) -> np.ndarray | None:
+        """The likeliest region (``likeliest_region``) of the likeliest of ``maps`` (one per text of a noun)."""
+        rule = self.inference.region_rule
+        if len(maps) == 1:  # one text: the relation step's rule as it always was
+            return likeliest_region(maps[0] >= self.mask_threshold, maps[0], rule)
+        best, value = None, -np.inf
+        for score in maps:
+            mask = likeliest_region(score >= self.mask_threshold, score, rule)
+            if mask.any() and REGION_SCORES[rule](score, mask) > value:
+                best, value = mask, REGION_SCORES[rule](score, mask)
+        return best
+
+    def _candidates(self, frame: RGBDFrame, asked_maps: list[tuple[str, np.ndarray]], references: list[np.ndarray],
+                    objects: bool, table_z: float) -> list[Region]:
+        """The noun's candidates over all its texts: its mask's regions that are no speck and no reference ("the
+        cup next to the cup") and have a position, one per object (of two that overlap, the surer). ``objects``:
+        specks by the catalog's sizes and regions cut into the objects they hold (``regions.objects_in``)."""
+        found: list[Region] = []
+        for text, score in asked_maps:
+            category = language.parse(text).noun.category if objects else None
+            labels, count = ndimage.label(score >= self.mask_threshold, structure=np.ones((3, 3), dtype=bool))
+            for k in range(1, count + 1):
+                region = labels == k
+                if region.sum() < MIN_REGION_SHARE * region.size or any(
+                        2 * (region & ref).sum() >= region.sum() for ref in references):
+                    continue
+                if objects:
+                    parts = objects_in(frame, region, score, category, table_z)
+                else:
+                    p = mask_position(frame, region)
+                    parts = [] if p is None else [Region(region, score, (float(p[0]), float(p[1])),
+                                                         float(score[region].mean()))]
+                for part in parts:
+                    same = next((i for i, c in enumerate(found)
+                                 if 2 * (c.mask & part.mask).sum() >= min(c.mask.sum(), part.mask.sum())), None)
+                    if same is None:
+                        found.append(part)
+                    elif part.surety > found[same].surety:
+                        found[same] = part
+        return found
 
     def _ground_text(self, frame: RGBDFrame, instruction: str, scores: Scorer) -> Grounding:
         """The network's grounding of the whole instruction (the paper's)."""
@@ -175,6 +231,14 @@ class OGRGGrounder:
         if self.inference.one_region:
             mask = likeliest_region(mask, score, self.inference.region_rule)
         return Grounding(mask=mask, score=score.astype(np.float32), maps=maps)
+
+
+def asked(frame: RGBDFrame, texts: list[str], scores: Scorer) -> list[np.ndarray]:
+    """Each text's probability map, in batches of TEXTS_PER_BATCH texts (one batch for the relation step's two)."""
+    out: list[np.ndarray] = []
+    for i in range(0, len(texts), TEXTS_PER_BATCH):
+        out += scores(frame, texts[i : i + TEXTS_PER_BATCH]).scores
+    return out
 
 
 def likeliest_region(mask: np.ndarray, score: np.ndarray, rule: str = "mean") -> np.ndarray:
