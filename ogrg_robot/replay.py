@@ -458,6 +458,8 @@ def compare_with(paths: Iterable[str | Path], grounder: Grounder, predictor: Gra
         else:
             row.update(grasp_distance_px=None, grasp_angle_change_deg=None,
                        grasp_changed=(old_grasp is None) != (new_grasp is None))
+        # The verdict a trial would get changes with either: another object, or another grasp on it.
+        row["verdict_changed"] = bool(row["target_changed"] or row["grasp_changed"])
         if new_grasp is not None:
             row["new_grasp"] = {"u": new_grasp.u, "v": new_grasp.v, "angle": new_grasp.angle, "width": new_grasp.width}
         results.append(row)
@@ -484,6 +486,7 @@ def format_comparison(rows: list[dict]) -> str:
         f"{sum(r['target_changed'] for r in ok)}/{len(ok)} targets and "
         f"{sum(r['grasp_changed'] for r in ok)}/{len(ok)} grasps changed"
     )
+    lines.append(f"{sum(r['verdict_changed'] for r in ok)}/{len(ok)} verdicts would change (a new target or grasp)")
     return "\n".join(lines)
 
 

@@ -13,7 +13,7 @@ import typer
 
 from ogrg_robot.errors import OgrgError
 
-app = typer.Typer(no_args_is_help=True, help="The trial ledger: list, label, report.")
+app = typer.Typer(no_args_is_help=True, help="The trial ledger: list, label, export, report.")
 
 DataDir = typer.Option(None, "--data-dir", help="Where the ledger and recordings live [env: OGRG_DATA_DIR].")
 
@@ -115,14 +115,60 @@ def label(
     trial_id: str = typer.Argument(..., help="The trial id (or a unique prefix of it)."),
     grounded: Optional[str] = typer.Option(None, "--grounded", help="Was the right object targeted? yes/no"),
     grasped: Optional[str] = typer.Option(None, "--grasped", help="Was it grasped? yes/no"),
+    object_number: Optional[int] = typer.Option(
+        None, "--object", help="The grounding was wrong: the right object's number on the trial's picture (saved "
+                               "beside its recording when you label it without options); its mask is kept."),
+    from_truth: bool = typer.Option(False, "--from-truth", help="Simulation: the labels (and, for a wrong "
+                                                                "grounding, the right mask) from ground truth."),
     data_dir: Optional[Path] = DataDir,
 ) -> None:
-    """Set or correct a trial's outcome labels."""
+    """Set or correct a trial's outcome labels; without options, save its numbered picture to name the right object."""
+    from trials import label as lab
+
     g, s = _yes_no(grounded, "--grounded"), _yes_no(grasped, "--grasped")
-    if g is None and s is None:
-        raise OgrgError("nothing to label: give --grounded yes|no and/or --grasped yes|no")
-    row = _ledger(data_dir).label(trial_id, grounded=g, grasped=s, source="label")
-    typer.echo(f"{row['id']}: grounded {_mark(row['grounding_correct'])}, grasped {_mark(row['grasp_success'])}")
+    ledger = _ledger(data_dir)
+    if from_truth:
+        if g is not None or s is not None or object_number is not None:
+            raise OgrgError("--from-truth sets every label itself: give it alone")
+        row = lab.label_from_truth(ledger, trial_id)
+    elif object_number is not None:
+        if g is True:
+            raise OgrgError("--object names the right object of a WRONG grounding: drop --grounded yes")
+        row = lab.correct_by_number(ledger, trial_id, object_number, grasped=s)
+    elif g is None and s is None:
+        picture, n = lab.objects_picture(ledger, trial_id)
+        typer.echo(f"{n} objects numbered on {picture}: if the grounding was wrong, name the right one with "
+                   f"`ogrg trials label {trial_id} --object N`; else give --grounded yes and/or --grasped yes|no")
+        return
+    else:
+        row = ledger.label(trial_id, grounded=g, grasped=s, source="label")
+    note = f", corrected: {row['correction_note']}" if row.get("correction_path") else ""
+    typer.echo(f"{row['id']}: grounded {_mark(row['grounding_correct'])}, grasped {_mark(row['grasp_success'])}{note}")
+
+
+@app.command("export")
+@_one_line_errors
+def export(
+    out: Path = typer.Argument(..., help="The folder to write (new, or an earlier export's, which is replaced)."),
+    rig: Optional[str] = typer.Option(None, "--rig", help="Only trials on this rig."),
+    since: Optional[str] = typer.Option(None, "--since", help="Only trials started on or after this date (UTC)."),
+    fmt: str = typer.Option("ogrg", "--format", help="ogrg: scene files `ogrg train --data` reads; lerobot: a "
+                                                     "LeRobotDataset v3."),
+    data_dir: Optional[Path] = DataDir,
+) -> None:
+    """Each labelled trial as a training sample (unlabelled trials are never exported)."""
+    import warnings
+
+    from trials.export import SkippedTrial, export_trials
+
+    ledger = _ledger(data_dir)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SkippedTrial)  # said below, one line each
+        result = export_trials(ledger.rows(), out, fmt=fmt, rig=rig, since=since)
+    for trial, why in result.skipped:
+        typer.secho(f"warning: trial {trial} skipped: {why}", err=True, fg="yellow")
+    typer.echo(f"{result.written} trials exported to {out} ({fmt}) in {result.seconds:.1f} s"
+               + (f"; {len(result.skipped)} skipped" if result.skipped else ""))
 
 
 @app.command()

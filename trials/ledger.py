@@ -58,6 +58,10 @@ COLUMNS: dict[str, str] = {
     "extra": "TEXT",  # JSON object for anything else a caller wants kept
     "session_id": "TEXT",  # the session the trial ran in (trials.sessions), if any
     "session_slot": "TEXT",  # which trial of the session's plan it was (ogrg_robot.session.Slot.key)
+    # The operator's (or ground truth's) correction of a wrong grounding: the right object's mask, an .npz beside
+    # the recording (trials.label), and what named it ("object 3 on <picture>", "ground truth instance 5").
+    "correction_path": "TEXT",
+    "correction_note": "TEXT",
 }
 BOOL_COLUMNS = ("grounding_correct", "grasp_success")
 JSON_COLUMNS = ("phase_durations", "extra")
@@ -272,10 +276,24 @@ class Ledger:
         fields: dict[str, Any] = {}
         if grounded is not None:
             fields["grounding_correct"] = grounded
+        if grounded:  # the grounding was right after all: an earlier correction no longer holds
+            fields.update(correction_path=None, correction_note=None)
         if grasped is not None:
             fields["grasp_success"] = grasped
         if fields:
             self.update(trial_id, **fields, label_source=source, labelled_at=utc_now())
+        return self.get(trial_id)
+
+    def correct(self, trial_id: str, mask_path: str | Path, note: str, source: str = "label",
+                grasped: bool | None = None) -> dict:
+        """Record that the grounding was wrong and which object was right (its mask saved at ``mask_path``);
+        ``grasped`` None leaves the grasp label as it is. Returns the row."""
+        trial_id = self._resolve_id(trial_id)
+        fields: dict[str, Any] = {"grounding_correct": False, "correction_path": str(mask_path),
+                                  "correction_note": note, "label_source": source, "labelled_at": utc_now()}
+        if grasped is not None:
+            fields["grasp_success"] = grasped
+        self.update(trial_id, **fields)
         return self.get(trial_id)
 
     def reap_dead(self) -> list[str]:

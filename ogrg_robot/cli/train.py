@@ -58,6 +58,11 @@ class TrainRequest:
     text_weights: Path | None  # rga, rgs
     depth_weights: Path | None  # rga, rgs: the depth branch; mgn: the MGN's trunk
     data_dir: Path | None
+    mix_sim: list[Path] | None = None  # rga, mgn: simulated scenes mixed into --data (e.g. exported trials)
+    mix_ratio: float | None = None  # their share of each epoch (default MIX_RATIO)
+
+
+MIX_RATIO = 0.5
 
 
 def train(
@@ -113,6 +118,12 @@ def train(
         help="A local torchvision ResNet-18 state dict: rga/rgs: for the depth branch; mgn: for the MGN's trunk "
              "(the stem averaged over the input channels). Needs ResNet-18 widths (paper presets).")] = None,
     data_dir: DataDir = None,
+    mix_sim: Annotated[list[Path] | None, typer.Option(
+        "--mix-sim", help="rga/mgn: simulated scenes (ogrg collect) mixed into --data (e.g. an `ogrg trials "
+                          "export`), so fine-tuning does not forget them (repeatable).")] = None,
+    mix_ratio: Annotated[float | None, typer.Option(
+        "--mix-ratio", help=f"rga/mgn: the share of each epoch drawn from --mix-sim, in [0, 1). Default: "
+                            f"{MIX_RATIO}.")] = None,
 ) -> None:
     """Train OGRG-RGA, the MGN, or OGRG-RGS; runs under torchrun for several processes (DDP)."""
     request = TrainRequest(
@@ -120,7 +131,8 @@ def train(
         weight_decay=weight_decay, poly_power=poly_power, workers=workers, checkpoint_every=checkpoint_every,
         seed=seed, image_size=image_size, threads=threads, resume=resume, export=export, init=init,
         freeze_text=freeze_text, reference_loss=reference_loss, flip_augment=flip_augment, version=version,
-        visual_weights=visual_weights, text_weights=text_weights, depth_weights=depth_weights, data_dir=data_dir)
+        visual_weights=visual_weights, text_weights=text_weights, depth_weights=depth_weights, data_dir=data_dir,
+        mix_sim=mix_sim or None, mix_ratio=mix_ratio)
     raise typer.Exit(run_training(request))
 
 
@@ -135,6 +147,8 @@ def _refuse_options_of_other_tasks(request: TrainRequest) -> None:
         ("--version", request.version is not None, ("rgs",)),
         ("--visual-weights", request.visual_weights is not None, ("rga", "rgs")),  # the MGN has no Swin, no BERT
         ("--text-weights", request.text_weights is not None, ("rga", "rgs")),
+        ("--mix-sim", bool(request.mix_sim), ("rga", "mgn")),
+        ("--mix-ratio", request.mix_ratio is not None, ("rga", "mgn")),
     ]
     for flag, given, tasks in only_for:
         if given and request.task not in tasks:
@@ -143,6 +157,8 @@ def _refuse_options_of_other_tasks(request: TrainRequest) -> None:
                         ("--checkpoint-every", request.checkpoint_every), ("--lr", request.lr)):
         if value is not None and value <= 0:
             raise OgrgError(f"{flag} must be positive, got {short_float(value)}")
+    if request.mix_ratio is not None and not request.mix_sim:
+        raise OgrgError("--mix-ratio is the share of --mix-sim's scenes: give --mix-sim DIR too")
     if request.task == "rgs" and len(request.data) != 1:
         raise OgrgError("--task rgs trains on one OCID-VLG root: give --data once")
 
@@ -211,19 +227,22 @@ def _note_random_backbones(request: TrainRequest) -> None:
 
 
 def _train_rga_or_mgn(request: TrainRequest, cfg: TrainConfig) -> None:
+    from ogrg_robot.train.mix import Mix
     from ogrg_robot.train.rga import train_grounding, train_mgn
 
     preset = _with_pretrained(request)
+    mix = None if not request.mix_sim else Mix(list(request.mix_sim), _or(request.mix_ratio, MIX_RATIO))
     if request.task == "rga":
         _note_random_backbones(request)
         # train_grounding and train_mgn resolve their preset with resolve_config, which takes a config as well as
         # a name; their annotation says only str.
         result = train_grounding(request.data, preset, cfg, export=request.export,  # type: ignore[arg-type]
                                  image_size=request.image_size, freeze_text=request.freeze_text, init=request.init,
-                                 reference_weight=request.reference_loss, flip_augment=request.flip_augment)
+                                 reference_weight=request.reference_loss, flip_augment=request.flip_augment,
+                                 mix=mix)
     else:
         result = train_mgn(request.data, preset, cfg,  # type: ignore[arg-type]
-                           export=request.export, init=request.init)
+                           export=request.export, init=request.init, mix=mix)
     _echo(f"trained {result.step} steps in {result.seconds:.0f} s; final loss {result.final_loss}")
     if request.export:
         _echo(f"exported {request.export}")

@@ -21,6 +21,7 @@ from torch.utils.data import Dataset
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.model.config import OGRGConfig, with_mask_threshold
 from ogrg_robot.model.preprocess import Letterbox, letterbox_array, prepare_frame, tokenize
+from ogrg_robot.train.mix import Mix
 
 if TYPE_CHECKING:
     from ogrg_robot.train.engine import TrainConfig, TrainResult
@@ -45,6 +46,15 @@ class _Frame:
     depth: torch.Tensor
     segmentation: np.ndarray  # letterboxed instance ids
     box: Letterbox
+    # An exported trial's masks (``ogrg trials export``: the grounded one, then any correction), letterboxed, by
+    # the id its instructions and grasps name: they may overlap, which one id map cannot hold.
+    masks: dict[int, np.ndarray] | None = None
+
+    def target(self, instance: int) -> np.ndarray:
+        """The boolean mask of ``instance``."""
+        if self.masks is not None:
+            return self.masks[instance]
+        return self.segmentation == instance
 
 
 class _SceneCache:
@@ -60,7 +70,11 @@ class _SceneCache:
                                     "train on --domain clean or training scenes")
                 x = prepare_frame(data["rgb"], data["depth"], size)
                 seg = letterbox_array(data["segmentation"].astype(np.int32), x.box, nearest=True, fill=-1)
-                self.frames.append(_Frame(x.image, x.depth, seg, x.box))
+                masks = None
+                if "masks" in data:
+                    masks = {i: letterbox_array(m.astype(np.int32), x.box, nearest=True, fill=0) > 0
+                             for i, m in enumerate(np.asarray(data["masks"]), 1)}
+                self.frames.append(_Frame(x.image, x.depth, seg, x.box, masks))
                 self.records.append({"instructions": json.loads(str(data["instructions"])),
                                      "grasps": np.asarray(data["grasps"]).reshape(-1, 5)})
 
@@ -97,11 +111,11 @@ class GroundingDataset(Dataset):
         """Item ``i`` in view ``v`` (an index into ``self.views``)."""
         s, ins = self.items[i]
         frame = self.cache.frames[s]
-        mask = torch.from_numpy((frame.segmentation == ins["target"]).astype(np.float32))[None]
+        mask = torch.from_numpy(frame.target(ins["target"]).astype(np.float32))[None]
         # The reference object of a Rel instruction, for the auxiliary loss (all zeros, and not counted, otherwise).
         ref = ins.get("reference")
         reference = (torch.zeros_like(mask) if ref is None
-                     else torch.from_numpy((frame.segmentation == ref).astype(np.float32))[None])
+                     else torch.from_numpy(frame.target(ref).astype(np.float32))[None])
         # The letterbox is centred, so flipping the model input is flipping the frame.
         dims = [d for axis, d in (("v", -2), ("h", -1)) if axis in self.views[v]]
         image, depth = frame.image, frame.depth
@@ -137,7 +151,7 @@ class GraspDataset(Dataset):
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         s, u, v, k, label, target = self.items[i]
         frame = self.cache.frames[s]
-        mask = torch.from_numpy((frame.segmentation == target).astype(np.float32))[None]
+        mask = torch.from_numpy(frame.target(target).astype(np.float32))[None]
         return {"image": frame.image, "depth": frame.depth, "mask": mask, "u": torch.tensor(u),
                 "v": torch.tensor(v), "rotation": torch.tensor(k), "label": torch.tensor(label)}
 
@@ -177,11 +191,12 @@ def _config(preset: str, image_size: int | None, reference_head: bool = False) -
 
 def train_grounding(scene_dir: ScenesDirs, preset: str, cfg: TrainConfig, export: Path | None = None,
                     image_size: int | None = None, freeze_text: bool = False, init: Path | None = None,
-                    reference_weight: float = 0.0, flip_augment: bool = False) -> TrainResult:
+                    reference_weight: float = 0.0, flip_augment: bool = False, mix: Mix | None = None) -> TrainResult:
     """Train OGRG-RGA on collected scenes; ``export`` writes the final model as a checkpoint file.
 
     ``init``: start from the tensors of this checkpoint that fit (the rest as a fresh model has them).
     ``reference_weight`` > 0 adds the auxiliary loss on Rel instructions' reference object (and its output).
+    ``mix``: simulated scenes drawn in at a ratio, beside ``scene_dir`` (e.g. exported trials), so as not to forget.
     """
     from ogrg_robot.model.backbones import load_tokenizer
     from ogrg_robot.model.checkpoint import load_fitting, save_checkpoint
@@ -196,7 +211,11 @@ def train_grounding(scene_dir: ScenesDirs, preset: str, cfg: TrainConfig, export
         # The pretrained BERT stays as shipped (its features still pass through the aligners'
         # gated updates); a checkpoint then needs no copy of it, which keeps `tiny` under 30 MB.
         model.text.requires_grad_(False)
-    dataset = GroundingDataset(scene_dir, config, load_tokenizer(config.text), flip_augment=flip_augment)
+    tokenizer = load_tokenizer(config.text)
+    dataset: Dataset = GroundingDataset(scene_dir, config, tokenizer, flip_augment=flip_augment)
+    if mix is not None:
+        dataset = mix.around(dataset, GroundingDataset(mix.dirs, config, tokenizer, flip_augment=flip_augment),
+                             cfg.seed)
     result = train(model, grounding_loss(config.use_depth, reference_weight), dataset, cfg,
                    model_config=config.to_dict())
     if export is not None and dist_info().is_main:
@@ -205,7 +224,7 @@ def train_grounding(scene_dir: ScenesDirs, preset: str, cfg: TrainConfig, export
 
 
 def train_mgn(scene_dir: ScenesDirs, preset: str, cfg: TrainConfig, export: Path | None = None,
-              init: Path | None = None) -> TrainResult:
+              init: Path | None = None, mix: Mix | None = None) -> TrainResult:
     """Train the MGN on the executed grasp attempts of collected scenes; ``init``: start from this checkpoint's
     MGN (to fine-tune it on other data)."""
     from ogrg_robot.model.checkpoint import load_mgn, save_checkpoint
@@ -217,7 +236,9 @@ def train_mgn(scene_dir: ScenesDirs, preset: str, cfg: TrainConfig, export: Path
     if init is not None and not cfg.resume:
         start, _ = load_mgn(init, expect=config)
         model.load_state_dict(start.state_dict())
-    dataset = GraspDataset(scene_dir, config)
+    dataset: Dataset = GraspDataset(scene_dir, config)
+    if mix is not None:
+        dataset = mix.around(dataset, GraspDataset(mix.dirs, config), cfg.seed)
     result = train(model, mgn_loss_fn, dataset, cfg, model_config=config.to_dict())
     if export is not None and dist_info().is_main:
         save_checkpoint(export, config, mgn=model.eval())

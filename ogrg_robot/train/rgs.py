@@ -292,10 +292,10 @@ def evaluate_model(model, config, ocid: OcidVlg, *, batch_size: int = 8, workers
     """(scores, reference_scores, per_sample) of ``model`` on ``ocid``; shards across torchrun ranks.
 
     ``metric`` crog: scores by CROG's rules (grasp.crog_metrics), and no reference scores (empty)."""
-    from ogrg_robot.grasp.crog_metrics import CrogScores
     import torch
     from torch.utils.data import DataLoader, Subset
 
+    from ogrg_robot.grasp.crog_metrics import CrogScores
     from ogrg_robot.model.backbones import load_tokenizer
     from ogrg_robot.train.engine import dist_info
 
