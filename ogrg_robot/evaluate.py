@@ -463,7 +463,8 @@ def _run_phrasings(cases: list[Phrasing], rig: SimRig, services: Services,
         grounded.clear()
         reason: str | None
         try:
-            reason = run_trial(rig, listening, case.text, until_verify=True).failure_reason
+            # Scored against the set's own target (its reference definition), not the parser's reading of the truth.
+            reason = run_trial(rig, listening, case.text, until_verify=True, expected_target=target).failure_reason
         except TrialAborted as exc:  # the simulated arm was blocked: a failed attempt
             reason = str(exc)
         except OgrgError as exc:  # refused: the instruction was not read, or the scene's truth disagrees

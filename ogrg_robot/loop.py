@@ -177,14 +177,16 @@ def method_name(services: Services) -> str:
 
 
 def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool = False,
-              scene_id: str = "", instruction_kind: str = "", until_verify: bool = False) -> TrialOutcome:
+              scene_id: str = "", instruction_kind: str = "", until_verify: bool = False,
+              expected_target: int | None = None) -> TrialOutcome:
     """Run one trial and record it.
 
     Outcomes (wrong object, no grasp, no safe plan, dry run) are returned. Bad input
     (OgrgError) is recorded and re-raised; KeyboardInterrupt and driver faults stop the arm
     (keeping the gripper as it is), mark the trial aborted, and are re-raised after the
     bookkeeping is written. ``until_verify`` stops after the lift check (evaluation does not
-    need the hand-over).
+    need the hand-over). ``expected_target``: the instance the instruction names, when an evaluation knows it
+    from its own reference (simulation; default: the parser's reading of the simulated truth).
     """
     if not instruction.strip():
         raise OgrgError('the instruction is empty: say which object to pick, e.g. --instruction "pass the red cup"')
@@ -221,7 +223,7 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
             outcome.target = predicted_instance(grounding, frame.segmentation)
             phases.note(target=outcome.target, confidence=grounding_confidence(grounding),
                         mask_pixels=int(np.asarray(grounding.mask, bool).sum()))
-        expected = true_target(rig, instruction)
+        expected = expected_target if expected_target is not None else true_target(rig, instruction)
         if expected is not None:
             outcome.grounding_correct = outcome.target == expected
         if grounding.empty:

@@ -1,5 +1,7 @@
-"""The held-out phrasing set (#19): written as people talk, never by the generator, each target clear under the
-reference definitions; `ogrg eval --protocol phrasings` reports grounded and grasped per family."""
+"""The phrasing set (#19): written as people talk, never by the generator, each target clear under the
+reference definitions; `ogrg eval --protocol phrasings` reports grounded and grasped per family. This is the
+development set (the spoken-language step was tuned on it); tests/test_phrasings_test_set.py checks the held-out
+test set, phrasings-test.json."""
 
 from __future__ import annotations
 

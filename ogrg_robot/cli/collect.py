@@ -36,6 +36,10 @@ def collect(
         help="The objects' look, drawn per scene (ranges in ogrg_robot/sim/randomize.py): none (the catalog "
              "primitives), all, or names from meshes, colour-jitter, scale, object-textures, table-texture "
              "(comma-separated).")] = "none",
+    paraphrases: Annotated[bool, typer.Option(
+        "--paraphrases", help="Say each generated instruction as people would (other verbs, politeness, word "
+                              "order, nouns and relation words; ogrg_robot/language/paraphrase.py), each checked "
+                              "to mean the same; off: the generator's own templates.")] = False,
 ) -> None:
     """Collect simulated visual-language-grasp triplets for RGA training and evaluation."""
     from ogrg_robot.sim.collect import CollectConfig, object_factors, parse_shard
@@ -53,6 +57,6 @@ def collect(
                            backgrounds=backgrounds, workers=workers, shard=parse_shard(shard),
                            instructions_per_kind=instructions_per_kind, protocol_share=protocol_share,
                            repeated_target_share=repeated_target_share, domain=domain,
-                           objects=objects)
+                           objects=objects, paraphrases=paraphrases)
     written = run_collect(config)
     typer.echo(f"wrote {written} scenes to {out}")

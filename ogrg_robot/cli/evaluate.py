@@ -65,16 +65,19 @@ def default_workers() -> int:
 
 def evaluate(
     protocol: Annotated[str, typer.Option(
-        help="paper (the paper's grasp table), mixed, grounding, or phrasings (the held-out instructions written as "
-             "people talk: grounded and grasped per phrasing family).")] = "paper",
+        help="paper (the paper's grasp table), mixed, grounding, or phrasings (instructions written as people talk: "
+             "grounded and grasped per phrasing family; by default the development set phrasings.json, "
+             "--scenes ogrg_robot/data/phrasings-test.json for the held-out test set).")] = "paper",
     cases: Annotated[int, typer.Option(help="Grasp cases (split evenly over the protocol's settings); phrasings: the first N instructions.")] = 1600,
     cases_per_setting: Annotated[int | None, typer.Option(
         help="Grasp protocols: this many cases in each setting (the paper's table: 1600 per cell), instead of "
              "--cases over all of them.")] = None,
     seed: Annotated[int, typer.Option(help="Evaluation seed (scenes differ from the training seeds).")] = 1000,
     scenes: Annotated[Path | None, typer.Option(
-        "--scenes", "--data", help="grounding: collected test scenes; phrasings: a phrasing set (default the shipped "
-                                   "one); --task rgs: the OCID-VLG root.")] = None,
+        "--scenes", "--data", help="grounding: collected test scenes; phrasings: a phrasing set (default "
+                                   "ogrg_robot/data/phrasings.json, the development set the spoken-language step was "
+                                   "tuned on; ogrg_robot/data/phrasings-test.json is the held-out test set, for "
+                                   "reporting); --task rgs: the OCID-VLG root.")] = None,
     task: Task = "rga",
     grounder: GrounderName = "auto",
     grasp: GraspName = "auto",

@@ -225,8 +225,11 @@ def _rel_phrase_for(target: SceneObject, objects: Sequence[SceneObject], rng,
 
 
 def describe(objects: Sequence[SceneObject], target: int, kind: str, rng: np.random.Generator,
-             workspace: Workspace2D = DEFAULT_WORKSPACE) -> Instruction | None:
-    """An instruction of ``kind`` naming instance ``target``; None when that kind cannot name it uniquely."""
+             workspace: Workspace2D = DEFAULT_WORKSPACE, paraphrase: bool = False) -> Instruction | None:
+    """An instruction of ``kind`` naming instance ``target``; None when that kind cannot name it uniquely.
+
+    ``paraphrase``: say it as people would (``language.paraphrase``): drawn after the plain text, so the default
+    output is unchanged, and checked to read back as the plain text's query."""
     if kind not in KINDS:
         raise ValueError(f"unknown instruction kind '{kind}'; expected one of {KINDS}")
     objects = list(objects)
@@ -251,23 +254,38 @@ def describe(objects: Sequence[SceneObject], target: int, kind: str, rng: np.ran
     resolved = resolve(text, objects, workspace)  # the generator and the parser must agree
     if resolved != target:
         raise AssertionError(f"generated '{text}' for instance {target} but it resolves to {resolved}")
+    if paraphrase:
+        text = _paraphrased(text, kind, target, objects, rng, workspace)
     return Instruction(text, kind, target, reference)
+
+
+def _paraphrased(plain: str, kind: str, target: int, objects: Sequence[SceneObject], rng: np.random.Generator,
+                 workspace: Workspace2D) -> str:
+    """A paraphrase of ``plain`` that means the same query (and so names the same object)."""
+    from ogrg_robot.language.paraphrase import rephrase
+    from ogrg_robot.language.parse import parse
+
+    query = parse(plain)
+    text = rephrase(query, kind, rng)
+    if parse(text) != query or resolve(text, objects, workspace) != target:
+        raise AssertionError(f"paraphrase '{text}' of '{plain}' does not read as {query}")
+    return text
 
 
 def generate(objects: Sequence[SceneObject], rng: np.random.Generator, kind: str | None = None,
              targets: Iterable[int] | None = None,
-             workspace: Workspace2D = DEFAULT_WORKSPACE) -> Instruction | None:
+             workspace: Workspace2D = DEFAULT_WORKSPACE, paraphrase: bool = False) -> Instruction | None:
     """An instruction naming a random object (of ``targets`` if given), of ``kind`` or a random kind.
 
     Tries every target (and, with ``kind`` None, every kind) in random order; None when no
-    unique description exists.
+    unique description exists. ``paraphrase``: as ``describe``'s.
     """
     objects = list(objects)
     ids = [o.instance_id for o in objects] if targets is None else [int(t) for t in targets]
     kinds = [kind] if kind is not None else [KINDS[i] for i in rng.permutation(len(KINDS))]
     for target in [ids[i] for i in rng.permutation(len(ids))]:
         for k in kinds:
-            ins = describe(objects, target, k, rng, workspace)
+            ins = describe(objects, target, k, rng, workspace, paraphrase)
             if ins is not None:
                 return ins
     return None

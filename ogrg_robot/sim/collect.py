@@ -57,6 +57,8 @@ class CollectConfig:
     # ones for a clean camera): "none" (the catalog primitives, as before), "all", or names from
     # sim.randomize.OBJECT_FACTORS, comma-separated ("meshes,scale").
     objects: str = "none"
+    # Paraphrased instructions (language.paraphrase: as people say them); False: the generator's own templates.
+    paraphrases: bool = False
 
 
 def object_factors(text: str) -> tuple[str, ...]:
@@ -222,9 +224,9 @@ class SceneCollector:
                 ins = None
                 share = self.cfg.repeated_target_share  # 0 draws no random number here
                 if kind in ("abs", "rel") and repeated and share > 0 and rng.random() < share:
-                    ins = language.generate(objects, rng, kind=kind, targets=repeated)
+                    ins = language.generate(objects, rng, kind=kind, targets=repeated, paraphrase=self.cfg.paraphrases)
                 if ins is None:
-                    ins = language.generate(objects, rng, kind=kind)
+                    ins = language.generate(objects, rng, kind=kind, paraphrase=self.cfg.paraphrases)
                 if ins is not None:
                     instructions.append({"text": ins.text, "kind": ins.kind, "target": ins.target,
                                          "reference": ins.reference})
