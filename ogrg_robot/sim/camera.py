@@ -24,7 +24,7 @@ from ogrg_robot.hardware import Camera, CameraIntrinsics, RGBDFrame
 from ogrg_robot.sim.spec import WORKSPACE_X, WORKSPACE_Y
 from ogrg_robot.sim.world import SimWorld
 
-# Straight down over the workspace centre.
+# Straight down over the workspace centre, 0.75 m above the table (z = table_z + 0.75).
 DEFAULT_POSITION = (0.55, 0.0, 0.75)
 # Vertical field of view: with 4:3 images at 0.75 m this sees x in [0.31, 0.79] and
 # y in [-0.33, 0.33] on the table, the whole workspace with room for objects at its edge.
@@ -57,7 +57,9 @@ class SimCameraConfig:
     """``[camera]`` of a simulated rig's file: where the camera is, what it sees, how its depth is noisy.
 
     The pose is ``T_base_camera`` (a 4x4 matrix, OpenCV axes) or ``position`` and ``look_at``
-    (the image's top towards ``image_up``); without either, the default look-down camera.
+    (the image's top towards ``image_up``; ``look_at`` by default the workspace centre on the table);
+    without either, the default look-down camera 0.75 m above the table. Given coordinates are the base
+    frame's, whatever the table's height.
     Intrinsics: ``fx, fy, cx, cy`` when given, else square pixels with ``vfov_deg`` at
     ``width`` x ``height`` (default: a D435's colour stream). ``depth_noise``: "none",
     "gaussian" (``depth_noise_m`` standard deviation everywhere) or "stereo" (``depth_noise_m``
@@ -65,7 +67,7 @@ class SimCameraConfig:
     """
 
     position: tuple[float, float, float] | None = None
-    look_at: tuple[float, float, float] = (0.55, 0.0, 0.0)
+    look_at: tuple[float, float, float] | None = None  # None: (0.55, 0, table_z)
     image_up: tuple[float, float, float] = (1.0, 0.0, 0.0)
     T_base_camera: tuple[tuple[float, float, float, float], ...] | None = None
     width: int = D435_SIZE[0]
@@ -88,18 +90,31 @@ class SimCameraConfig:
         if self.depth_noise_m < 0:
             raise OgrgError(f"depth_noise_m must be >= 0, got {self.depth_noise_m}")
 
-    def pose(self) -> np.ndarray:
+    def pose(self, table_z: float = 0.0) -> np.ndarray:
+        """T_base_camera; ``table_z``, the table's top, places the defaults (the look-down camera, ``look_at``)."""
         if self.T_base_camera is not None:
             return np.array(self.T_base_camera, dtype=float)
         if self.position is not None:
-            return look_at_pose(self.position, self.look_at, self.image_up)
-        return look_down_pose()
+            target = self.look_at if self.look_at is not None else table_centre(table_z)
+            return look_at_pose(self.position, target, self.image_up)
+        return default_pose(table_z)
 
     def intrinsics(self) -> CameraIntrinsics:
         k = intrinsics_from_fov(self.width, self.height, self.vfov_deg)
         return CameraIntrinsics(fx=self.fx or k.fx, fy=self.fy or self.fx or k.fy,
                                 cx=k.cx if self.cx is None else self.cx, cy=k.cy if self.cy is None else self.cy,
                                 width=self.width, height=self.height)
+
+
+def table_centre(table_z: float = 0.0) -> tuple[float, float, float]:
+    """The workspace centre on a table whose top is at ``table_z``: where the default cameras look."""
+    return (DEFAULT_POSITION[0], DEFAULT_POSITION[1], table_z)
+
+
+def default_pose(table_z: float = 0.0) -> np.ndarray:
+    """The default look-down camera over a table whose top is at ``table_z``: as high above it as over z = 0."""
+    x, y, height = DEFAULT_POSITION
+    return look_down_pose((x, y, table_z + height))
 
 
 def look_down_pose(position=DEFAULT_POSITION) -> np.ndarray:
@@ -179,7 +194,7 @@ class SimRender:
 class SimCamera(Camera):
     """A fixed RGB-D camera in a ``SimWorld``.
 
-    ``T_base_camera`` defaults to ``look_down_pose()``; ``intrinsics`` default to a 36 degree
+    ``T_base_camera`` defaults to ``default_pose(world.table_z)``; ``intrinsics`` default to a 36 degree
     vertical field of view at ``size``. ``depth_noise_std`` (metres, Gaussian, off by
     default) is drawn from a generator seeded by ``seed``.
     """
@@ -201,7 +216,8 @@ class SimCamera(Camera):
         self.world = world
         width, height = int(size[0]), int(size[1])
         self._intrinsics = intrinsics if intrinsics is not None else intrinsics_from_fov(width, height)
-        self.T_base_camera = np.array(look_down_pose() if T_base_camera is None else T_base_camera, dtype=float)
+        self.T_base_camera = np.array(default_pose(world.table_z) if T_base_camera is None else T_base_camera,
+                                      dtype=float)
         self.depth_noise_std = float(depth_noise_std)
         self._rng = np.random.default_rng(seed)
         self.near, self.far = float(near), float(far)
@@ -215,7 +231,7 @@ class SimCamera(Camera):
     def from_config(cls, world: SimWorld, config: SimCameraConfig, seed: int = 0) -> SimCamera:
         noise = 0.0 if config.depth_noise == "none" else config.depth_noise_m
         model: Literal["gaussian", "stereo"] = "stereo" if config.depth_noise == "stereo" else "gaussian"
-        return cls(world, size=(config.width, config.height), T_base_camera=config.pose(),
+        return cls(world, size=(config.width, config.height), T_base_camera=config.pose(world.table_z),
                    intrinsics=config.intrinsics(), depth_noise_std=noise, seed=seed, shadows=config.shadows,
                    depth_model=model)
 
@@ -356,9 +372,11 @@ def stereo_depth(depth: np.ndarray, rms_at_reference: float, rng: np.random.Gene
     return noisy.astype(np.float32)
 
 
-def covers_workspace(camera: SimCamera, table_z: float = 0.0) -> bool:
-    """Whether every corner of the scene workspace projects inside ``camera``'s image."""
-    return sees_workspace(camera.intrinsics, camera.T_base_camera, table_z)
+def covers_workspace(camera: SimCamera, table_z: float | None = None) -> bool:
+    """Whether every corner of the scene workspace (on the table: ``table_z`` None is the world's) projects inside
+    ``camera``'s image."""
+    return sees_workspace(camera.intrinsics, camera.T_base_camera,
+                          camera.world.table_z if table_z is None else table_z)
 
 
 def sees_workspace(k: CameraIntrinsics, T_base_camera: np.ndarray, table_z: float = 0.0) -> bool:

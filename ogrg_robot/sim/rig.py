@@ -65,14 +65,15 @@ def open_sim_rig(
     T_base_camera: np.ndarray | None = None,
     camera: SimCameraConfig | None = None,
 ) -> SimRig:
-    """Build the world, put the arm at ``config.home_q`` with the gripper open, load ``scene``.
+    """Build the world (its table top at ``config.workspace.table_z``), put the arm at ``config.home_q`` with the
+    gripper open, load ``scene``.
 
     ``scene`` None gives an empty table. ``seed`` seeds the camera's optional noise; the
     scene's own randomness comes from ``scene.seed``. ``T_base_camera`` None gives the
-    default top-down camera (see ogrg_robot.sim.camera.look_down_pose). ``camera`` (a rig file's
+    default top-down camera 0.75 m above the table (see ogrg_robot.sim.camera.default_pose). ``camera`` (a rig file's
     [camera]) replaces ``camera_size`` and ``T_base_camera`` with its pose, intrinsics and depth noise.
     """
-    world = SimWorld(seed=seed)
+    world = SimWorld(seed=seed, table_z=config.workspace.table_z)
     try:
         # The arm goes home before the objects arrive, so it never starts inside one.
         world.reset_robot(config.home_q, finger_opening=0.04)
@@ -96,15 +97,11 @@ def sim_twin(config: RigConfig, calibration: CameraCalibration | None) -> RigCon
 
     The camera sits where ``calibration`` puts it, with its recorded intrinsics (else a D435's field of view at
     the calibrated image size);
-    the workspace box and the home pose are the real rig's. The simulated table is at z = 0, so a rig whose
-    table is elsewhere is refused.
+    the workspace box, the table's height and the home pose are the real rig's.
     """
     if calibration is None:
         raise OgrgError(f"rig '{config.name}' has no calibration to place its camera in simulation: run "
                         f"`ogrg calibrate --rig {config.source}` first, or use --rig sim")
-    if config.workspace.table_z != 0.0:
-        raise OgrgError(f"rig '{config.name}' has its table at z = {config.workspace.table_z} m; the simulated table "
-                        "is at z = 0: express the calibration in a base frame on the table's height, or use --rig sim")
     T = np.asarray(calibration.T_base_camera, dtype=float)
     pose = tuple((float(r[0]), float(r[1]), float(r[2]), float(r[3])) for r in T)
     k = calibration.intrinsics

@@ -348,9 +348,10 @@ def demo_scene() -> SceneSpec:
                      tags={"generator": "demo", "instruction": DEMO_INSTRUCTION, "target_index": 0})
 
 
-def spec_objects(spec: SceneSpec, first_id: int = 1) -> list[SceneObject]:
-    """SceneObjects at the spec's planned positions (no simulator): instance ids first_id, first_id+1, ..."""
+def spec_objects(spec: SceneSpec, first_id: int = 1, table_z: float = 0.0) -> list[SceneObject]:
+    """SceneObjects at the spec's planned positions (no simulator), resting on a table whose top is at ``table_z``:
+    instance ids first_id, first_id+1, ..."""
     return [
-        SceneObject(first_id + i, p.name, (p.x, p.y, catalog.get(p.name).height / 2))
+        SceneObject(first_id + i, p.name, (p.x, p.y, table_z + catalog.get(p.name).height / 2))
         for i, p in enumerate(spec.objects)
     ]

@@ -1,7 +1,8 @@
 """Scene descriptions: which catalog objects go where. Pure data, no simulator.
 
 The base frame has x pointing away from the robot and y to its left; the table surface
-is z = 0. The simulated camera looks straight down with the image's top towards +x and
+is z = table_z (the rig's, 0 by default), where the world puts a scene's objects: a scene
+gives only their places on it. The simulated camera looks straight down with the image's top towards +x and
 the image's left towards +y, so "top/bottom/left/right" in language mean the same in
 the image and on the table.
 """

@@ -1,7 +1,10 @@
 """The simulated world: one pybullet client (DIRECT mode) with a table, a Panda and a scene.
 
-The base frame is pybullet's world frame: the Panda's base stands at the origin on the
-table, whose top surface is z = 0. Every pybullet call passes ``physicsClientId``, so
+The base frame is pybullet's world frame: the Panda's base stands at the origin, and the
+table's top surface is at z = ``table_z`` (a rig file's ``[safety] table_z``, 0 by default:
+the base stands on the table). A lower table puts the base on a plinth; a higher one stands
+around it (the arm's links start above the base). Objects are placed and rest on the table,
+and ``lifted`` counts heights above it. Every pybullet call passes ``physicsClientId``, so
 several worlds can live in one process.
 
 ``SimWorld`` is also the simulated rig's ground truth (``ogrg_robot.perception.SceneTruth``):
@@ -36,9 +39,12 @@ FINGER_OPEN = 0.04  # m per finger: the hand fully open
 # Panda joint torque limits (Franka datasheet), N m.
 ARM_MAX_TORQUE = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 
-# The table: a static slab under the robot and the workspace, top surface at z = 0.
+# The table: a static slab under the robot and the workspace, top surface at z = table_z.
 TABLE_HALF_EXTENTS = (0.65, 0.6, 0.025)
 TABLE_CENTRE_XY = (0.4, 0.0)
+# Under a base above the table: a plinth around the Panda's foot (link0 is about 0.2 x 0.2 m).
+PLINTH_HALF_XY = (0.12, 0.11)
+PLINTH_CENTRE_XY = (-0.04, 0.0)
 
 # Contact model tuned so a force-limited soft grasp holds while lifting: grippy lateral
 # friction, small but non-zero spinning and rolling friction (spheres stop rolling).
@@ -66,13 +72,14 @@ class SimWorld:
 
     time_step = TIME_STEP
 
-    def __init__(self, seed: int = 0) -> None:
+    def __init__(self, seed: int = 0, table_z: float = 0.0) -> None:
         from ogrg_robot.sim.quiet import import_pybullet
 
         p = import_pybullet()
 
         self._p = p
         self.seed = int(seed)
+        self.table_z = float(table_z)  # the table's top surface, base frame
         self.client: int = p.connect(p.DIRECT)
         if self.client < 0:
             raise OgrgError("pybullet could not start a DIRECT-mode physics client; reinstall pybullet==3.2.7")
@@ -97,6 +104,8 @@ class SimWorld:
         self.robot_id: int = p.loadURDF(
             str(panda_urdf_path()), basePosition=(0, 0, 0), useFixedBase=True, physicsClientId=c
         )
+        # Made after the robot, so that the table and the robot keep their body ids whatever the table's height.
+        self.plinth_id: int | None = self._make_plinth() if self.table_z < 0 else None
         self._links = {"panda_link0": -1}
         self._joints: dict[str, int] = {}
         for j in range(p.getNumJoints(self.robot_id, physicsClientId=c)):
@@ -219,13 +228,22 @@ class SimWorld:
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=he, rgbaColor=(1, 1, 1, 1), physicsClientId=c)
         body = p.createMultiBody(
             baseMass=0.0, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis,
-            basePosition=(TABLE_CENTRE_XY[0], TABLE_CENTRE_XY[1], -he[2]), physicsClientId=c,
+            basePosition=(TABLE_CENTRE_XY[0], TABLE_CENTRE_XY[1], self.table_z - he[2]), physicsClientId=c,
         )
         p.changeDynamics(
             body, -1, lateralFriction=LATERAL_FRICTION, spinningFriction=SPINNING_FRICTION,
             rollingFriction=ROLLING_FRICTION, restitution=RESTITUTION, physicsClientId=c,
         )
         return body
+
+    def _make_plinth(self) -> int:
+        """A static block from the table top up to the base (z = 0), as a real Panda on a plinth stands."""
+        p, c = self._p, self.client
+        he = (*PLINTH_HALF_XY, -self.table_z / 2)
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=he, physicsClientId=c)
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=he, rgbaColor=(0.5, 0.5, 0.5, 1), physicsClientId=c)
+        return p.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis,
+                                 basePosition=(*PLINTH_CENTRE_XY, self.table_z / 2), physicsClientId=c)
 
     def set_background(self, index: int) -> None:
         """Put background texture ``index`` (see ogrg_robot.sim.textures) on the table top."""
@@ -305,13 +323,14 @@ class SimWorld:
                 continue
             urdf = str(Path(pybullet_data.getDataPath(), "random_urdfs", f"{item.mesh:03d}", f"{item.mesh:03d}.urdf"))
             orn = p.getQuaternionFromEuler((0.0, 0.0, item.yaw))
-            body = p.loadURDF(urdf, basePosition=(item.x, item.y, 0.1), baseOrientation=orn, physicsClientId=c)
+            body = p.loadURDF(urdf, basePosition=(item.x, item.y, self.table_z + 0.1), baseOrientation=orn,
+                              physicsClientId=c)
             lo, hi = p.getAABB(body, physicsClientId=c)
             longest = max(h - l for h, l in zip(hi, lo))
             p.removeBody(body, physicsClientId=c)  # loaded again at the size asked for
             scale = item.size_m / longest
-            body = p.loadURDF(urdf, basePosition=(item.x, item.y, 0.01 + scale * longest), baseOrientation=orn,
-                              globalScaling=scale, physicsClientId=c)
+            body = p.loadURDF(urdf, basePosition=(item.x, item.y, self.table_z + 0.01 + scale * longest),
+                              baseOrientation=orn, globalScaling=scale, physicsClientId=c)
             p.changeDynamics(body, -1, lateralFriction=LATERAL_FRICTION, rollingFriction=ROLLING_FRICTION,
                              spinningFriction=SPINNING_FRICTION, restitution=RESTITUTION, physicsClientId=c)
             self._clutter.append(body)
@@ -348,7 +367,7 @@ class SimWorld:
             orn = p.getQuaternionFromEuler((0.0, math.pi / 2, yaw))
         else:
             orn = p.getQuaternionFromEuler((0.0, 0.0, yaw))
-        z = obj.height / 2
+        z = self.table_z + obj.height / 2  # resting on the table (0.0 + h / 2 is h / 2 to the bit)
         if drop_height > 0:
             z += drop_height
             tilt = rng.uniform(-math.pi, math.pi, size=2) if g != "capsule" else rng.uniform(-0.5, 0.5, size=2)
@@ -388,7 +407,7 @@ class SimWorld:
                    is not None else self._primitive_visual(obj, s, rgba))
             pitch = math.pi / 2 if obj.geometry == "capsule" else 0.0  # a capsule lies on its side
             orn = p.getQuaternionFromEuler((0.0, pitch, placed.yaw))
-        z = s * obj.height / 2
+        z = self.table_z + s * obj.height / 2
         if drop_height > 0:
             z += drop_height
             lying = obj.geometry == "capsule"
@@ -486,7 +505,8 @@ class SimWorld:
         return T
 
     def lowest_point(self, instance_id: int) -> float:
-        """The z of the object's lowest point, exact for its primitive shape (and a mesh's hull vertices)."""
+        """The z (base frame) of the object's lowest point, exact for its primitive shape (and a mesh's hull
+        vertices): ``table_z`` for an object resting on the table."""
         placed = next((pl for pl in self._placed if pl.body_id == instance_id), None)
         if placed is None:
             raise OgrgError(f"no scene object has instance id {instance_id}; ids: {self.object_ids()}")
@@ -509,7 +529,7 @@ class SimWorld:
 
     def lifted(self, min_height: float = 0.05) -> list[int]:
         """Ids of the objects whose lowest point is at least ``min_height`` above the table."""
-        return [pl.body_id for pl in self._placed if self.lowest_point(pl.body_id) >= min_height]
+        return [pl.body_id for pl in self._placed if self.lowest_point(pl.body_id) - self.table_z >= min_height]
 
 
 def _disconnect(p: ModuleType, client: int) -> None:
