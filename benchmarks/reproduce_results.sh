@@ -190,8 +190,9 @@ $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --workers 2 
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --relations network --workers 2 --json runs/eval-mixed-mgn-checked.json
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --relations network --workers 2 --region-rule mass --json runs/eval-mixed-mgn-mass.json
 # speed (the speed table of docs/results.md; this machine's speed varies between runs, so run them alternately to compare)
-$PY benchmarks/bench_model.py
-$PY benchmarks/bench_model.py --presets tiny --views none
+$PY benchmarks/bench_model.py --frames 60
+$PY benchmarks/bench_model.py --frames 60 --views none
+$PY benchmarks/bench_model.py --presets paper
 for relations in geometric network; do
   $PY benchmarks/bench_trial.py --grounder model --grasp mgn --trials 30 --relations $relations
 done
