@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from ogrg_robot import language
+from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
 from ogrg_robot.language.query import Relation
 from ogrg_robot.model.backbones import load_tokenizer
@@ -52,7 +53,7 @@ def calls_before_spoken_language(text: str) -> list[list[str]]:
     instruction's reference and noun in one batch, then (and for every other instruction) the raw text."""
     try:
         query = language.parse(text)
-    except Exception:  # noqa: BLE001 - as the old step: an instruction that does not parse goes to the network
+    except OgrgError:  # as the old step: an instruction that does not parse goes to the network
         return [[text]]
     if isinstance(query.where, Relation):
         return [[f"the {query.where.reference.text()}", f"the {query.noun.text()}"], [text]]
