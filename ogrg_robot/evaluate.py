@@ -153,7 +153,7 @@ def eval_grasp(make_services: MakeServices, protocol: str = "paper", cases: int 
     if workers == 1 or len(all_cases) <= 10:
         rig = open_eval_rig(rig_config)
         try:
-            method, by_index = _run_cases(seed, all_cases, rig, make_services(rig), on_case=lambda: bar.update(1),
+            method, by_index = run_cases(seed, all_cases, rig, make_services(rig), on_case=lambda: bar.update(1),
                                           domain=domain, factors=factors)
         finally:
             rig.close()
@@ -186,7 +186,7 @@ def open_eval_rig(config: RigConfig | None = None) -> SimRig:
     return rig
 
 
-def _run_cases(seed: int, cases: list[Case], rig: SimRig, services: Services,
+def run_cases(seed: int, cases: list[Case], rig: SimRig, services: Services,
                on_case: Callable[[], object] = lambda: None, domain: str = "clean",
                factors: Factors | None = None) -> tuple[str, dict[int, CaseResult]]:
     """(method name, {case index: result}) for ``cases`` on ``rig`` (skipped ones are left out); ``domain``,
@@ -258,7 +258,7 @@ def _init_case_worker(make_services: MakeServices, seed: int, workers: int, rig_
 
 def _run_chunk_in_worker(cases: list[Case]) -> tuple[str, dict[int, CaseResult]]:
     w = _worker[0]
-    return _run_cases(w.seed, cases, w.rig, w.services, domain=w.domain, factors=w.factors)
+    return run_cases(w.seed, cases, w.rig, w.services, domain=w.domain, factors=w.factors)
 
 
 def _instruction_for(case: Case, objects: list[SceneObject], rng: np.random.Generator) -> Instruction | None:
