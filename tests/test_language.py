@@ -219,7 +219,8 @@ DEMO = scenes.spec_objects(scenes.demo_scene())
         ("the mustard bottle above the sponge", r"^no mustard bottle above the sponge"),
         ("the mustard bottle below the apple", r"^no apple in the scene to relate to"),
         ("the sponge below the mustard bottle", r"^3 objects match the reference 'the mustard bottle'"),
-        ("the shiny mustard bottle", r"^'shiny' is not a colour, shape, category, position or relation"),
+        # "shiny" does not change the target (#19): dropped, and the three mustard bottles are still too many.
+        ("the shiny mustard bottle", r"^3 objects match 'the mustard bottle'"),
         ("the mustard bottle below the giraffe", r"no object in the catalog matches 'giraffe'.*reference"),
         ("the top left mustard bottle below the sponge", r"both a workspace position and a reference object"),
     ],

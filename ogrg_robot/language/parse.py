@@ -1,8 +1,11 @@
-"""The lexicon and the parser: instruction text to a Query; unknown words are refused by name."""
+"""The lexicon and the parser: instruction text to a Query. An unknown word that could change the target (an
+object's noun, a colour, a relation, a negation, a count) is refused by name with the closest known word; any other
+unknown word is dropped and listed in ``Query.ignored``, as the known words that change nothing are (#19)."""
 
 from __future__ import annotations
 
 import difflib
+import functools
 import re
 from dataclasses import dataclass
 
@@ -58,8 +61,10 @@ def _spoken_lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
     lex: dict[tuple[str, ...], tuple[str, str]] = {}
     for w in (*words.MORE_FILLER, *words.IGNORED):
         lex[(w,)] = ("filler", w)
-    for phrase in words.MORE_FILLER_PHRASES:
+    for phrase in (*words.MORE_FILLER_PHRASES, *words.POLITE_NEGATIONS):
         lex[phrase] = ("filler", " ".join(phrase))
+    for of_phrase, c in words.of_phrases().items():  # "bar of soap"
+        lex[of_phrase] = ("category", c)
     lex[("in", "front", "of")] = ("rel", "below")  # towards the robot: the image's bottom
     lex[("behind",)] = ("rel", "above")
     for w in words.FAR_WORDS:
@@ -125,7 +130,7 @@ def _lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
 LEXICON = _lexicon()
 MAX_PHRASE = max(len(k) for k in LEXICON)
 KNOWN_WORDS = {w for key in LEXICON for w in key}
-IGNORED_KEYS = {(w,) for w in words.IGNORED} | set(words.IGNORED_PHRASES)
+IGNORED_KEYS = {(w,) for w in words.IGNORED} | set(words.IGNORED_PHRASES) | set(words.POLITE_NEGATIONS)
 NOUN_KINDS = ("category", "colour", "shape", "group", "noun")
 COLOUR_CATEGORIES = {c for c in CATEGORIES if c in COLOUR_WORDS}  # "orange": a colour, or the fruit
 
@@ -136,13 +141,23 @@ class _Span:
     value: str
     words: str
     ignored: bool = False  # read, and dropped as not changing the target ("directly", "please")
+    why: str = ""  # an unknown word that is refused: what it would change (noun, colour, relation, ...)
+
+
+_HYPHENED = re.compile(r"\b([a-z]+)-([a-z]+)\b")
+_PAUSE = re.compile(r"[.;:!?\u2026\u2014]+(?=.*[a-z])")  # "um... the cup": a pause inside the text, as a comma
 
 
 def _tokens(text: str) -> list[str]:
+    text = words.expand_contractions(text)
+    # "Jell-O": one known word written with a hyphen; "left-hand" stays two words.
+    text = _HYPHENED.sub(lambda m: m[1] + m[2] if m[1] + m[2] in KNOWN_WORDS else m[0], text)
     # A comma is kept: it can end a fronted relation ("to the left of the box, the cup").
-    tokens = re.findall(r"[a-z]+|,", words.expand_contractions(text))
-    # Plurals of known words read as the words ("boxes", "cups"); known words stay as they are.
-    return [t if t in KNOWN_WORDS else words.singular(t, KNOWN_WORDS) or t for t in tokens]
+    tokens = re.findall(r"[a-z]+|,", _PAUSE.sub(",", text))
+    # Plurals of known words read as the words ("boxes", "cups"); known words stay as they are, and so does a
+    # negation ("besides" is not "beside"). The other spelling of a known word reads as it ("gelatine").
+    return [t if t in KNOWN_WORDS or t in words.NEGATIONS
+            else words.singular(t, KNOWN_WORDS) or words.spelling(t, KNOWN_WORDS) or t for t in tokens]
 
 
 def _lex(tokens: list[str]) -> list[_Span]:
@@ -160,7 +175,7 @@ def _lex(tokens: list[str]) -> list[_Span]:
             i += 1
     for j, s in enumerate(spans):
         # "right below the sponge" stresses the relation; "the right" and "right of" name a side.
-        if (s.words == words.EMPHASIS and j + 1 < len(spans) and spans[j + 1].kind in ("rel", "between")
+        if (s.words == words.EMPHASIS and j + 1 < len(spans) and _emphasised(spans, j + 1)
                 and (j == 0 or spans[j - 1].words != "the")):
             s.kind, s.value, s.ignored = "filler", s.words, True
     for j, s in enumerate(spans):
@@ -176,11 +191,23 @@ def _lex(tokens: list[str]) -> list[_Span]:
     return spans
 
 
+def _emphasised(spans: list[_Span], k: int) -> bool:
+    """A relation starts at ``k`` ("right below"), or "at the" and a side ("right at the back")."""
+    if spans[k].kind in ("rel", "between"):
+        return True
+    if spans[k].words != "at":
+        return False
+    k += 1
+    while k < len(spans) and spans[k].words == "the":
+        k += 1
+    return k < len(spans) and spans[k].kind == "side"
+
+
 def _known_categories() -> str:
     return ", ".join(CATEGORIES)
 
 
-def _noun(spans: list[_Span], role: str) -> tuple[Noun, list[str]]:
+def _noun(spans: list[_Span], role: str) -> tuple[Noun, list[_Span]]:
     """The attributes said in ``spans``; also the unknown words, for the caller's message."""
     nounish = [s for s in spans if s.kind in ("category", "shape", "group", "noun")]
     # English puts the head noun last: "orange" before another noun is a colour ("the orange
@@ -196,7 +223,7 @@ def _noun(spans: list[_Span], role: str) -> tuple[Noun, list[str]]:
         values["group"] = set()  # "the soup can" said as "the soup tin": the category says it all
     elif values["category"] and values["group"]:
         values["category"] |= values.pop("group")
-    unknown = [s.words for s in spans if s.kind == "unknown"]
+    unknown = [s for s in spans if s.kind == "unknown"]
     for kind, found in values.items():
         if len(found) > 1 and not unknown:  # an unknown word is the first thing to fix ("benath the sponge")
             listed = " and ".join(sorted(found))
@@ -217,21 +244,124 @@ def _suggestions() -> dict[str, str]:
 SUGGESTIONS = _suggestions()
 
 
-def _did_you_mean(unknown: list[str]) -> str:
-    """"; did you mean 'mustard bottle'?" for the first unknown word close to a known one, else ""."""
-    for word in unknown:
-        close = difflib.get_close_matches(word, SUGGESTIONS, n=1, cutoff=0.7)
-        if close:
-            return f"; did you mean '{SUGGESTIONS[close[0]]}'?"
+# --- unknown words: refused when they could change the target, else dropped and listed ------------
+
+_NOUNISH = ("category", "group", "noun", "shape", "colour")
+_BOUNDARIES = ("rel", "between", "and", "of")  # where one noun phrase ends and the next begins
+_DETERMINERS = ("the", "a", "an")
+_TYPO_TARGETS = {w for key in SUGGESTIONS for w in key.split()}
+_RELATION_WORDS = [*REL_SINGLE, "behind", "between", "front", "next", "left", "right", *ROW_WORDS, *CENTRE_WORDS,
+                   *EXTREME_WORDS, *words.FAR_WORDS, *words.NEAR_WORDS]
+
+
+def _generic(s: _Span) -> bool:
+    """A head noun that names no one category ("box", "one", "cube", "green", "bottle"): a word said before it
+    is what picks the category ("the water bottle", "the cereal box"), so it cannot be dropped."""
+    return s.kind in ("group", "noun", "shape", "colour") or (
+        s.kind == "category" and s.words != s.value and s.value.split()[-1] == s.words)
+
+
+def _word_class(word: str) -> str:
+    """What an unknown word would change wherever it stands ("" when its place in the phrase decides)."""
+    if word in words.NEGATIONS:
+        return "negation"
+    if word in words.SPATIAL_WORDS:
+        return "relation"
+    if word in words.COUNT_WORDS or (word.endswith(words.SUPERLATIVE_SUFFIX) and len(word) >= 6):
+        return "rank"
+    if word in _colour_names():
+        return "colour"
+    if any(words.one_edit(word, known) for known in _TYPO_TARGETS):
+        return "typo"
     return ""
 
 
-def _unknown_error(unknown: list[str], noun: Noun) -> OgrgError:
-    said = " ".join(unknown)
+def _classify_unknown(spans: list[_Span]) -> None:
+    """Mark each unknown word refused (``why``) or dropped (``ignored``). Refused, wherever it stands: a negation,
+    a relation or spatial word, a counting or ranking word, a colour name, a slip of a known word. Refused by its
+    place: the noun of a noun phrase that has no known one ("the giraffe"), a word just before a head noun that
+    names no one category ("the cereal box"), a word just after the head ("the apple juice") or after a new
+    "the". Any other unknown word (an interjection, a verb, an adjective or adverb, a vocative) is dropped."""
+    start = 0
+    for end in [*(i for i, s in enumerate(spans) if s.kind in _BOUNDARIES), len(spans)]:
+        _classify_phrase(spans[start:end], followed_by_relation=end < len(spans) and spans[end].kind == "rel")
+        start = end + 1
+
+
+def _classify_phrase(phrase: list[_Span], followed_by_relation: bool) -> None:
+    heads = [i for i, s in enumerate(phrase) if s.kind in _NOUNISH]
+    unknown = [i for i, s in enumerate(phrase) if s.kind == "unknown"]
+    for i in unknown:
+        phrase[i].why = _word_class(phrase[i].words)
+    if not heads:
+        # No known noun: the last unknown word said before any afterthought (", carefully") is the noun.
+        after_comma = False
+        candidates = []
+        for i, s in enumerate(phrase):
+            after_comma = (after_comma or s.words == ",") and s.words not in _DETERMINERS
+            if s.kind == "unknown" and not after_comma:
+                candidates.append(i)
+        if candidates and not phrase[candidates[-1]].why:
+            phrase[candidates[-1]].why = "noun"
+    else:
+        h = heads[-1]
+        for i in unknown:
+            s = phrase[i]
+            if s.why:
+                continue
+            if i < h:
+                if i + 1 == h and _generic(phrase[h]):
+                    s.why = "noun"
+            elif i == h + 1:
+                participle = s.words.endswith(("ing", "ed")) and i + 1 == len(phrase) and followed_by_relation
+                s.why = "" if participle else "noun"  # "the cup standing below the sponge"
+            elif _after_determiner(phrase, i):  # "the apple, the giraffe"
+                s.why = "noun"
+    for i in unknown:
+        phrase[i].ignored = not phrase[i].why
+
+
+def _after_determiner(phrase: list[_Span], i: int) -> bool:
+    """Only unknown words lie between a "the" and the word at ``i``: that "the" opens a noun phrase for it."""
+    while i > 0 and phrase[i - 1].kind == "unknown":
+        i -= 1
+    return i > 0 and phrase[i - 1].words in _DETERMINERS
+
+
+@functools.cache
+def _colour_names() -> dict[str, tuple[float, float, float]]:
+    return words.colour_names()
+
+
+def _did_you_mean(unknown: list[_Span]) -> str:
+    """"; did you mean 'mustard bottle'?" for the first unknown word close to a known one, else ""."""
+    for s in unknown:
+        if s.why == "colour":
+            palette = {c: catalog.COLOURS[c] for c in catalog.COLOURS}
+            return f"; did you mean '{words.nearest_colour(_colour_names()[s.words], palette)}'?"
+        pool = _RELATION_WORDS if s.why == "relation" else SUGGESTIONS
+        close = difflib.get_close_matches(s.words, pool, n=1, cutoff=0.7)
+        if close:
+            return f"; did you mean '{SUGGESTIONS.get(close[0], close[0])}'?"
+    return ""
+
+
+_TAILS = {
+    "negation": "; a negation does not say which object: name the one to pick, e.g. 'the red cup'",
+    "relation": "; say above, below, left of, right of, in front of, behind, next to, between or closest to me",
+    "rank": "; say e.g. 'the second cup from the left', 'the biggest box' or 'the cup closest to me'",
+}
+
+
+def _unknown_error(unknown: list[_Span], noun: Noun) -> OgrgError:
+    said = " ".join(s.words for s in unknown)
     hint = _did_you_mean(unknown)
-    if not noun.said:
+    if unknown[0].why == "colour":
+        return OgrgError(f"'{unknown[0].words}' is a colour that the instruction language does not know{hint} "
+                         f"(colours: {', '.join(catalog.COLOURS)})")
+    if not noun.said and unknown[0].why in ("noun", "typo"):
         return OgrgError(f"no object in the catalog matches '{said}'{hint}; known categories: {_known_categories()}")
-    tail = hint or f"; colours: {', '.join(catalog.COLOURS)}; shapes: {', '.join(SHAPES)}"
+    tail = hint or _TAILS.get(unknown[0].why) or f"; colours: {', '.join(catalog.COLOURS)}; shapes: {', '.join(SHAPES)}"
     return OgrgError(
         f"'{said}' is not a colour, shape, category, position or relation that the instruction language knows{tail}"
     )
@@ -432,10 +562,12 @@ def _from_robot(direction: str, ref_spans: list[_Span]) -> FromRobot | None:
 def parse(text: str) -> Query:
     """What ``text`` says, before looking at a scene. Raises OgrgError when it says nothing usable."""
     tokens = _tokens(text)
-    spans = _lex(tokens)
-    meaningful = [s for s in spans if s.kind not in ("filler",)]
+    said = _lex(tokens)
+    meaningful = [s for s in said if s.kind not in ("filler",)]
     if not meaningful:
         raise OgrgError(f"the instruction is empty: say which object to pick, e.g. '{EXAMPLE}'")
+    _classify_unknown(said)
+    spans = [s for s in said if not (s.kind == "unknown" and s.ignored)]  # read as if not said; listed below
     target_spans, direction, ref_spans = _split_relation(spans)
     _one_object(target_spans if direction == "between" else spans)
     noun, unknown = _noun(target_spans, "object")
@@ -444,7 +576,7 @@ def parse(text: str) -> Query:
         raise _unknown_error(unknown, noun)
 
     def query(where: Where | Spoken | None) -> Query:
-        return Query(noun, where, tuple(s.words for s in spans if s.ignored))
+        return Query(noun, where, tuple(s.words for s in said if s.ignored))
 
     if direction is None:
         if not noun.said and position is None and not any(s.kind == "noun" for s in target_spans):

@@ -90,3 +90,96 @@ def singular(word: str, known: set[str]) -> str | None:
         if word.endswith(cut) and word[: -len(cut)] in known:
             return word[: -len(cut)]
     return None
+
+
+# --- unknown words (#19): which ones could change the target, and so are refused -----------------
+# Any other word the parser does not know is read as not changing the target, dropped and listed
+# (see parse._classify_unknown for where in the noun phrase a word counts as the object's noun).
+
+# Prepositions and spatial adverbs: a closed class of English, listed whole (the known ones included, so that
+# the class does not shrink when a word joins the lexicon). One of these says where the object is. Left out:
+# "out" and "about", which people say in "pick out the cup" and "about there".
+SPATIAL_WORDS = frozenset((
+    "aboard", "above", "across", "adjacent", "after", "against", "ahead", "along", "alongside", "amid",
+    "amidst", "among", "amongst", "around", "aside", "astride", "atop", "away", "back", "backward", "backwards",
+    "before", "behind", "below", "beneath", "beside", "between", "betwixt", "beyond", "bottom", "by", "central",
+    "centrally", "close", "corner", "diagonal", "diagonally", "down", "downward", "downwards", "east", "edge",
+    "end", "far", "forward", "forwards", "front", "further", "here", "inner", "inside", "into", "inward", "left",
+    "leftward", "middle", "midway", "near", "nearby", "neighbouring", "neighboring", "next", "north", "off",
+    "onto", "opposite", "outer", "outside", "outward", "over", "overhead", "past", "rear", "right",
+    "rightward", "round", "sideways", "south", "thither", "through", "top", "toward", "towards", "under",
+    "underneath", "up", "upon", "upward", "upwards", "west", "within", "hither", "yonder", "halfway", "lateral",
+))
+# A negation or an exclusion picks "anything but" an object: never dropped.
+NEGATIONS = frozenset(("not", "no", "never", "none", "neither", "nor", "except", "excluding", "excepting", "besides",
+                       "other", "another", "else", "without", "instead", "rather", "unlike", "apart", "but", "non"))
+# Words that count or rank: "both cups", "the last one", "the heaviest box".
+COUNT_WORDS = frozenset(("all", "both", "each", "every", "either", "several", "few", "many", "pair", "couple",
+                         "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "last", "final",
+                         "penultimate", "sixth", "seventh", "eighth", "ninth", "tenth", "most", "least", "more",
+                         "less", "best", "worst"))
+SUPERLATIVE_SUFFIX = "est"  # "heaviest", "longest": an unknown superlative still ranks the candidates
+
+# British and American spellings of one word ("gelatine" / "gelatin", "centre" / "center"), as suffixes: an
+# unknown word whose other spelling is a known word reads as that word.
+SPELLINGS = (("ine", "in"), ("re", "er"), ("er", "re"), ("our", "or"), ("or", "our"), ("ise", "ize"),
+             ("yse", "yze"), ("ey", "ay"))
+# Politeness that holds a negation but negates no object.
+POLITE_NEGATIONS: tuple[tuple[str, ...], ...] = (("if", "you", "do", "not", "mind"),)
+
+
+def spelling(word: str, known: set[str]) -> str | None:
+    """The known word that ``word`` is another spelling of ("gelatine" -> "gelatin"), or None."""
+    for a, b in SPELLINGS:
+        if word.endswith(a) and len(word) > len(a) + 2 and (other := word[: -len(a)] + b) in known:
+            return other
+    return None
+
+
+def of_phrases() -> dict[tuple[str, ...], str]:
+    """"bar of soap" -> "soap bar": a two-word category said as its last word "of" its first."""
+    return {(c.split()[1], "of", c.split()[0]): c for c in CATEGORIES if len(c.split()) == 2}
+
+
+def colour_names() -> dict[str, tuple[float, float, float]]:
+    """Every CSS colour name ("navy", "crimson", "pink") -> its RGB, from matplotlib (a dependency)."""
+    from matplotlib import colors
+
+    return {name: colors.to_rgb(value) for name, value in colors.CSS4_COLORS.items()}
+
+
+def nearest_colour(rgb: tuple[float, float, float], palette: dict[str, tuple[float, float, float]]) -> str:
+    """The palette colour a person would call ``rgb``: by hue for a colourful one, by lightness for a grey."""
+    from matplotlib import colors
+
+    def hsv(c: tuple[float, float, float]) -> tuple[float, float, float]:
+        h, s, v = colors.rgb_to_hsv(c)
+        return float(h), float(s), float(v)
+
+    h, s, v = hsv(rgb)
+    grey = s < 0.2 or v < 0.2
+
+    def distance(name: str) -> float:
+        ph, ps, pv = hsv(palette[name])
+        if (ps < 0.2 or pv < 0.2) != grey:
+            return float("inf")
+        if grey:
+            return abs(v - pv)
+        dh = min(abs(h - ph), 1 - abs(h - ph))
+        return 4 * dh + abs(v - pv)
+
+    return min(palette, key=distance)
+
+
+def one_edit(word: str, known: str) -> bool:
+    """``word`` is ``known`` with one letter dropped, added, changed or two swapped, after the first letter
+    (a typo: "mustrad", "benath", "spnge"); a real word rarely differs from another by so little this way."""
+    if word == known or word[:1] != known[:1] or min(len(word), len(known)) < 4 or abs(len(word) - len(known)) > 1:
+        return False
+    i = 0
+    while i < min(len(word), len(known)) and word[i] == known[i]:
+        i += 1
+    if len(word) == len(known):  # one letter changed, or two neighbours swapped
+        swapped = word[i:i + 2] == known[i:i + 2][::-1] and word[i + 2:] == known[i + 2:]
+        return word[i + 1:] == known[i + 1:] or swapped
+    return word[i + 1:] == known[i:] if len(word) > len(known) else word[i:] == known[i + 1:]
