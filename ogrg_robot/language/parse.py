@@ -65,6 +65,14 @@ def _spoken_lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
         lex[phrase] = ("filler", " ".join(phrase))
     for of_phrase, c in words.of_phrases().items():  # "bar of soap"
         lex[of_phrase] = ("category", c)
+    for phrase, c in (words.head_synonym_phrases() | words.BRAND_PHRASES).items():  # "foam block", "maxwell house"
+        lex[phrase] = ("category", c)
+    for w in words.PRONOUN_NOUNS:
+        lex[(w,)] = ("noun", w)
+    for phrase in words.PRONOUN_PHRASES:
+        lex[phrase] = ("noun", " ".join(phrase))
+    for phrase, side in words.END_PHRASES.items():
+        lex[phrase] = ("side", words.FRONT_BACK[side])
     lex[("in", "front", "of")] = ("rel", "below")  # towards the robot: the image's bottom
     lex[("behind",)] = ("rel", "above")
     for w in words.FAR_WORDS:
@@ -153,7 +161,7 @@ def _tokens(text: str) -> list[str]:
     # "Jell-O": one known word written with a hyphen; "left-hand" stays two words.
     text = _HYPHENED.sub(lambda m: m[1] + m[2] if m[1] + m[2] in KNOWN_WORDS else m[0], text)
     # A comma is kept: it can end a fronted relation ("to the left of the box, the cup").
-    tokens = re.findall(r"[a-z]+|,", _PAUSE.sub(",", text))
+    tokens = [words.CASUAL_SPELLINGS.get(t, t) for t in re.findall(r"[a-z]+|\d+|,", _PAUSE.sub(",", text))]
     # Plurals of known words read as the words ("boxes", "cups"); known words stay as they are, and so does a
     # negation ("besides" is not "beside"). The other spelling of a known word reads as it ("gelatine").
     return [t if t in KNOWN_WORDS or t in words.NEGATIONS
@@ -179,10 +187,17 @@ def _lex(tokens: list[str]) -> list[_Span]:
                 and (j == 0 or spans[j - 1].words != "the")):
             s.kind, s.value, s.ignored = "filler", s.words, True
     for j, s in enumerate(spans):
-        # "on the far left", "furthest right", "all the way at the back": the outermost towards that side.
-        if s.kind == "rel" and s.value == "farthest":
+        # "down at the far end", "down there": no direction of its own before a place.
+        if s.kind == "unknown" and s.words == "down" and j + 1 < len(spans) and spans[j + 1].words in words.DOWN_BEFORE:
+            s.kind, s.value, s.ignored = "filler", s.words, True
+    for j, s in enumerate(spans):
+        # "on the far left", "furthest right", "all the way at the back", "way over on the left", "more to the
+        # right": the outermost towards that side.
+        outermost = s.kind == "unknown" and s.words in words.OUTERMOST_WORDS
+        if (s.kind == "rel" and s.value == "farthest") or outermost:
             k = j + 1
-            while k < len(spans) and spans[k].kind == "filler" and spans[k].value in ("to", "the", "on", "at", "in"):
+            while k < len(spans) and spans[k].kind == "filler" and spans[k].value in ("to", "the", "on", "at", "in",
+                                                                                       "over"):
                 k += 1
             if k < len(spans) and spans[k].kind in ("col", "side"):
                 side = spans[k].value
@@ -267,7 +282,7 @@ def _word_class(word: str) -> str:
         return "negation"
     if word in words.SPATIAL_WORDS:
         return "relation"
-    if word in words.COUNT_WORDS or (word.endswith(words.SUPERLATIVE_SUFFIX) and len(word) >= 6):
+    if word in words.COUNT_WORDS or word.isdigit() or (word.endswith(words.SUPERLATIVE_SUFFIX) and len(word) >= 6):
         return "rank"
     if word in _colour_names():
         return "colour"
@@ -293,6 +308,8 @@ def _classify_phrase(phrase: list[_Span], followed_by_relation: bool) -> None:
     unknown = [i for i, s in enumerate(phrase) if s.kind == "unknown"]
     for i in unknown:
         phrase[i].why = _word_class(phrase[i].words)
+        if phrase[i].words in words.FLAVOURS and _flavoured_next(phrase, i + 1):
+            phrase[i].why = "flavour"  # decided below: dropped
     if not heads:
         # No known noun: the last unknown word said before any afterthought (", carefully") is the noun.
         after_comma = False
@@ -318,7 +335,14 @@ def _classify_phrase(phrase: list[_Span], followed_by_relation: bool) -> None:
             elif _after_determiner(phrase, i):  # "the apple, the giraffe"
                 s.why = "noun"
     for i in unknown:
+        if phrase[i].why == "flavour":
+            phrase[i].why = ""
         phrase[i].ignored = not phrase[i].why
+
+
+def _flavoured_next(phrase: list[_Span], i: int) -> bool:
+    """The word at ``i`` (after other flavours: "chocolate fudge pudding" is not one) names a packaged food."""
+    return i < len(phrase) and phrase[i].kind == "category" and phrase[i].value in words.FLAVOURED
 
 
 def _after_determiner(phrase: list[_Span], i: int) -> bool:
@@ -559,6 +583,36 @@ def _from_robot(direction: str, ref_spans: list[_Span]) -> FromRobot | None:
     return FromRobot(nearest=direction in ("nearest", "below"))
 
 
+_PLACE_KINDS = ("side", "col", "row", "extreme")
+_OPPOSITE = {"left": "right", "right": "left", "top": "bottom", "bottom": "top"}
+
+
+def _place_said(direction: str | None, ref_spans: list[_Span]) -> Extreme | None:
+    """"the plum near the front", "closest to the left", "furthest from the back": the outermost towards (or away
+    from) a side of the workspace, said where a reference object would stand; None otherwise."""
+    if direction not in ("nearest", "farthest"):
+        return None
+    places = [s for s in ref_spans if s.kind in _PLACE_KINDS]
+    if len(places) != 1 or any(s.kind not in ("filler", *_PLACE_KINDS) for s in ref_spans):
+        return None
+    side = places[0].value
+    return Extreme(side if direction == "nearest" else _OPPOSITE[side])
+
+
+def _ordinal_from_robot(direction: str | None, target_spans: list[_Span], ref_spans: list[_Span]) -> Ordinal | None:
+    """"the second closest plum", "the plum that's second furthest from you": counted from the robot's side (the
+    image's bottom) or the far side; None unless an ordinal is said with a relation to the robot and no side."""
+    ordinals = [s for s in target_spans if s.kind == "ordinal"]
+    if len(ordinals) != 1 or any(s.kind in (*_PLACE_KINDS, "superlative", "centre") for s in target_spans):
+        return None
+    if direction is None or direction.removeprefix("robot_") not in ("nearest", "farthest"):
+        return None
+    if not direction.startswith("robot_") and _from_robot(direction, ref_spans) is None:
+        return None
+    nearest = direction.removeprefix("robot_") == "nearest"
+    return Ordinal("bottom" if nearest else "top", int(ordinals[0].value))
+
+
 def parse(text: str) -> Query:
     """What ``text`` says, before looking at a scene. Raises OgrgError when it says nothing usable."""
     tokens = _tokens(text)
@@ -571,9 +625,14 @@ def parse(text: str) -> Query:
     target_spans, direction, ref_spans = _split_relation(spans)
     _one_object(target_spans if direction == "between" else spans)
     noun, unknown = _noun(target_spans, "object")
-    position = _position(target_spans)
+    spoken = _place_said(direction, ref_spans) or _ordinal_from_robot(direction, target_spans, ref_spans)
+    position = _position(target_spans) if not isinstance(spoken, Ordinal) else None
     if unknown:
         raise _unknown_error(unknown, noun)
+    if spoken is not None:  # "near the front", "second closest to you": a place, not a reference object
+        if position is not None:
+            raise OgrgError("the instruction gives two positions; use one, e.g. 'the cup at the back'")
+        return Query(noun, spoken, tuple(s.words for s in said if s.ignored))
 
     def query(where: Where | Spoken | None) -> Query:
         return Query(noun, where, tuple(s.words for s in said if s.ignored))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Sequence
 
@@ -197,8 +198,26 @@ def _references(query: Query, objects: Sequence[SceneObject]) -> list[SceneObjec
     return []
 
 
+def _widened(noun: Noun) -> list[Noun]:
+    """"the block" where the scene has only wooden blocks: the categories whose last word the noun's category is
+    ("block" -> "wooden block"). Read only where nothing matches the category itself, so it never picks among
+    objects that do."""
+    if noun.category is None:
+        return []
+    return [dataclasses.replace(noun, category=c) for c in sorted({o.category for o in catalog.CATALOG})
+            if c.endswith(" " + noun.category)]
+
+
+def _matching(noun: Noun, objects: Sequence[SceneObject]) -> list[SceneObject]:
+    """The objects ``noun`` names, or (where none) those a wider reading of its category names."""
+    matches = [o for o in objects if noun.matches(o.name)]
+    if not matches:
+        matches = [o for o in objects if any(n.matches(o.name) for n in _widened(noun))]
+    return matches
+
+
 def _reference(ref: Noun, objects: Sequence[SceneObject]) -> SceneObject:
-    matches = [o for o in objects if ref.matches(o.name)]
+    matches = _matching(ref, objects)
     if not matches:
         raise OgrgError(f"no {ref.text()} in the scene to relate to ({_scene_summary(objects)})")
     if len(matches) > 1:
@@ -212,8 +231,8 @@ def candidates(query: Query, objects: Sequence[SceneObject]) -> tuple[list[Scene
     refs = _references(query, objects)
     if len(refs) == 2 and refs[0] is refs[1]:
         raise OgrgError("'between' needs two different objects, e.g. 'the cup between the sponge and the apple'")
-    return [o for o in objects if query.noun.matches(o.name) and all(o is not r for r in refs)], \
-        (refs[0] if refs else None)
+    others = [o for o in objects if all(o is not r for r in refs)]
+    return _matching(query.noun, others), (refs[0] if refs else None)
 
 
 def spoken_scores(where: Spoken, cands: Sequence[SceneObject], objects: Sequence[SceneObject]) -> list[float]:
@@ -238,7 +257,24 @@ def scores(query: Query, objects: Sequence[SceneObject],
     if isinstance(query.where, (FromRobot, Ordinal, Superlative, Between)):
         return cands, spoken_scores(query.where, cands, objects)
     p_ref = ref.position if ref is not None else None
-    return cands, where_scores(query.where, [o.position for o in cands], p_ref, workspace)
+    values = where_scores(query.where, [o.position for o in cands], p_ref, workspace)
+    side = _bare_side(query.where)
+    if side is not None and len(cands) > 1 and max(values) <= 0:
+        # "the mug on the right" where no cup stands in the right column: of several, the rightmost, if it is
+        # clearly so (one cup on the left is not "the cup on the right": that stays refused).
+        values = [v - SIDE_FALLBACK_GAP for v in extreme_scores([o.position for o in cands], side)]
+    return cands, values
+
+
+SIDE_FALLBACK_GAP = 0.03  # m: "the cup on the right" read as the rightmost only when it stands this clear of the next
+
+
+def _bare_side(where: Where | Spoken) -> str | None:
+    """The side of a bare column or row on that side ("on the left", "at the top"); None for anything else."""
+    if not isinstance(where, Cell) or (where.row is None) == (where.col is None):
+        return None
+    side = where.col if where.row is None else where.row
+    return side if side in SIDES else None
 
 
 def resolve(text: str, objects: Sequence[SceneObject], workspace: Workspace2D = DEFAULT_WORKSPACE) -> int:

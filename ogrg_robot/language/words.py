@@ -13,21 +13,29 @@ from ogrg_robot.sim import catalog
 CATEGORIES = sorted({o.category for o in catalog.CATALOG})
 
 # "that's" -> "that is", "i'd" -> "i would"; "n't" stays a word ("not") so that "not the red one" is refused.
-CONTRACTIONS = (("n't", " not"), ("'s", " is"), ("'d", " would"), ("'ll", " will"), ("'m", " am"),
+CONTRACTIONS = (("y'all", "you all"), ("n't", " not"), ("'s", " is"), ("'d", " would"), ("'ll", " will"), ("'m", " am"),
                 ("'re", " are"), ("'ve", " have"))
 _APOSTROPHES = re.compile(r"[\u2018\u2019`]")
 
 
 def expand_contractions(text: str) -> str:
     text = _APOSTROPHES.sub("'", text.lower())
-    for short, long in CONTRACTIONS:
+    text = re.sub(r"\by'all\b", "you all", text)
+    for short, long in CONTRACTIONS[1:]:
         text = re.sub(rf"(?<=[a-z]){re.escape(short)}\b", long, text)
-    return text
+    # "2nd", "3rd": the ordinal's word; any other number stays a token (it counts, so it is refused).
+    return re.sub(r"\b(\d+)(?:st|nd|rd|th)\b", lambda m: _ORDINAL_NAMES.get(int(m[1]), m[1]), text)
+
+
+# A casual spelling of a word the lexicon knows: "ya" / "u" for "you".
+CASUAL_SPELLINGS = {"ya": "you", "yah": "you", "u": "you", "yer": "your", "lil": "little", "wanna": "want"}
 
 
 # Words that do not change which object is meant; the parser drops them and says which it dropped.
 IGNORED = ("directly", "just", "exactly", "precisely", "straight", "immediately", "kindly", "kitchen",
-           "please", "pls", "plz", "thanks", "me", "very")
+           "please", "pls", "plz", "thanks", "me", "very",
+           # "the tallest thing here", "that ball over there": in the scene; it picks no object among several.
+           "here", "your")
 IGNORED_PHRASES = (("thank", "you"),)
 # "right" is ignored only as in "right below" (before a relation word); elsewhere it is a side.
 EMPHASIS = "right"
@@ -35,7 +43,17 @@ EMPHASIS = "right"
 MORE_FILLER = ("will", "am", "are", "have", "you", "it", "some", "us", "away", "okay", "ok", "hey", "gimme", "retrieve",
                "collect", "reach", "find", "mind", "love", "passing", "grabbing", "handing", "getting", "bringing",
                "fetching", "picking", "giving", "taking")
-MORE_FILLER_PHRASES = (("can", "i"), ("could", "i"), ("may", "i"), ("be", "so", "kind", "as", "to"))
+MORE_FILLER_PHRASES = (("can", "i"), ("could", "i"), ("may", "i"), ("be", "so", "kind", "as", "to"), ("you", "all"))
+# A word that stands for the object said by what follows: "whichever is tallest", "the largest of the lot",
+# "the biggest piece of fruit" (a partitive noun before "of": the noun after it names the object).
+PRONOUN_NOUNS = ("whichever", "whatever", "lot", "bunch", "everything", "them", "piece", "bit")
+PRONOUN_PHRASES = (("them", "all"),)  # "the shortest of them all": "all" counts nothing here
+# "way over on the left", "more to the right": the outermost towards the side said next (like "far left").
+OUTERMOST_WORDS = ("way", "more")
+# "down at the far end", "down there": "down" before a place or a preposition says nothing of its own.
+DOWN_BEFORE = ("at", "on", "in", "by", "near", "there", "here", "over")
+# A place said as the workspace's end: "at the far end" is the back, "the near end" the front.
+END_PHRASES = {("far", "end"): "back", ("back", "end"): "back", ("near", "end"): "front", ("front", "end"): "front"}
 
 
 def _partial_nouns() -> dict[str, str]:
@@ -52,7 +70,31 @@ def _partial_nouns() -> dict[str, str]:
 SYNONYMS = _partial_nouns() | {
     "bottle": "mustard bottle", "mug": "cup", "die": "dice", "tissues": "tissue box", "crackers": "cracker box",
     "jello": "gelatin box", "brick": "foam brick", "soap": "soap bar", "pen": "marker",
+    # Brands people call the objects by (the YCB objects the catalog models).
+    "kleenex": "tissue box", "cheezit": "cracker box", "campbell": "soup can", "campbells": "soup can",
+    "starkist": "tuna can", "folgers": "coffee can", "domino": "sugar box", "french": "mustard bottle",
+    "frenchs": "mustard bottle", "sharpie": "marker", "nerf": "foam brick", "lego": "block",
 }
+BRAND_PHRASES: dict[tuple[str, ...], str] = {("maxwell", "house"): "coffee can"}
+# Another word for a category's last word: "foam block" is the foam brick, "tuna tin" the tuna can.
+HEAD_SYNONYMS = {"brick": ("block",), "block": ("brick",), "can": ("tin",)}
+
+
+def head_synonym_phrases() -> dict[tuple[str, ...], str]:
+    """("foam", "block") -> "foam brick": a two-word category said with another word for its last word."""
+    out: dict[tuple[str, ...], str] = {}
+    for c in CATEGORIES:
+        first, *rest = c.split()
+        if len(rest) == 1:
+            for other in HEAD_SYNONYMS.get(rest[0], ()):
+                if f"{first} {other}" not in CATEGORIES:
+                    out[(first, other)] = c
+    return out
+
+# A flavour said before a packaged food ("the chocolate pudding", "strawberry jello"): some are also colour names,
+# but there they name the contents, and the catalog has one of each food.
+FLAVOURS = ("chocolate", "vanilla", "strawberry", "cherry", "raspberry", "tomato", "chicken", "lime")
+FLAVOURED = ("pudding box", "gelatin box", "soup can", "cracker box")
 
 # A word for several categories: the last word they share ("box", "can"), and what people call fruit.
 _FRUIT = ("apple", "banana", "lemon", "orange", "peach", "pear", "plum")
@@ -75,6 +117,7 @@ BY_WORDS = ("by",)  # "the cup by the sponge": next to it
 OUTERMOST_PHRASES = (("all", "the", "way"),)
 
 ORDINALS = {"first": 1, "second": 2, "third": 3, "fourth": 4, "fifth": 5}
+_ORDINAL_NAMES = {rank: w for w, rank in ORDINALS.items()}
 # (measure, most): "biggest" the most volume, "shortest" the least height.
 SUPERLATIVES = {"biggest": ("size", True), "largest": ("size", True), "smallest": ("size", False),
                 "tiniest": ("size", False), "tallest": ("height", True), "shortest": ("height", False)}
