@@ -11,16 +11,19 @@ A breakdown of the same pass (explicit timers around the steps) and a cProfile p
 (top cumulative ogrg_robot entries) show where the rest goes.
 
     python benchmarks/bench_model.py [--frames 30] [--presets tiny [paper]] [--threads 2] [--views flips|mirror|none]
-                                     [--mgn-pick checked|argmax] [--seed 0] [--profile-top 25]
+                                     [--mgn-pick checked|argmax] [--seed 0] [--profile-top 25] [--backend torch|onnx]
 
 ``tiny`` is the shipped model. ``paper`` has no shipped weights: it runs random weights at its own 416 px (speed
 does not depend on them), and its grasp step gets the named object's true mask, as a trained model would give.
 The last line is ``fps=<n> pipeline/forward=<r>`` of the first preset: frames per second of the whole inference
 and its time over the network forwards' time, the same frames, one run.
 
-The machine may be shared: the load average and a 2048^3 matrix-multiply rate are printed before and after;
+``--backend onnx`` runs both networks on ONNX Runtime (``ogrg_robot.model.onnx_backend``, the ``[onnx]`` extra; the
+first run exports them, about a minute). The machine may be shared: the load average and a 2048^3 matrix-multiply rate are printed before and after;
 compare figures from one run. On a busy machine two threads spin-wait for each other (OpenMP's default), so
-OMP_WAIT_POLICY=PASSIVE (set before Python starts) or --threads 1 helps when others share the cores.
+OMP_WAIT_POLICY=PASSIVE (set before Python starts) or --threads 1 helps when others share the cores: with the load
+average at 4-20 on the two cores, eager PyTorch on two spinning threads fell to 0.2-0.4 FPS, where ONNX Runtime
+(which does not spin) kept 4-7 FPS.
 """
 
 from __future__ import annotations
@@ -121,10 +124,11 @@ class Timers:
 
 
 # The breakdown's rows, in the order of the inference, indented under the step that includes them.
-NETWORK = ("grounder network", "MGN network")
+NETWORK = ("grounder network", "grounder text prefix", "MGN network")
 ROWS = (
     ("canonical view", 0), ("grounding", 0), ("scores (views, network, unletterbox, average)", 1),
-    ("preprocess (letterbox, per view)", 2), ("network call (tokenize, batch, forward)", 2), ("grounder network", 3),
+    ("preprocess (letterbox, per view)", 2), ("network call (tokenize, batch, forward)", 2), ("grounder text prefix", 3),
+    ("grounder network", 3),
     ("candidates (regions, objects in them)", 1), ("position / relation fit", 1), ("likeliest region", 1), ("grasp", 0), ("MGN affordances (preprocess, forward, unletterbox)", 1),
     ("MGN network", 2), ("mask interior", 1), ("ranked grasps", 1), ("checked pick (hand collisions)", 1),
     ("neighbour cloud", 2), ("hand collision test", 2),
@@ -144,17 +148,29 @@ class Bench:
     note: str
 
 
-def shipped_services(rig: Any, inference: Any, checkpoint: Path | None, mgn_checkpoint: Path | None) -> Bench:
+def shipped_services(rig: Any, inference: Any, checkpoint: Path | None, mgn_checkpoint: Path | None,
+                     backend: str = "torch") -> Bench:
     from ogrg_robot import services as svc
 
     choice = svc.resolve_choice("model", "mgn", "rga", simulated=True)
     built = svc.build_services(rig, choice, checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint, inference=inference)
+    grounder, predictor = built.grounder, built.predictor
+    if backend != "torch":  # the same models and inference, their networks on another backend
+        from ogrg_robot import language
+        from ogrg_robot.model.inference import load_grounder
+        from ogrg_robot.model.mgn_grasp import load_predictor
+        from ogrg_robot.model.views import with_views
+
+        grounder = with_views(load_grounder(checkpoint or svc.shipped_grounder("rga"), inference=inference,
+                                            check_instruction=language.parse, backend=backend))
+        predictor = load_predictor(mgn_checkpoint or svc.SHIPPED_MGN, inference=inference,
+                                   table_z=rig.config.workspace.table_z, backend=backend)
     grounder_file = checkpoint or svc.shipped_grounder("rga")
-    note = f"{Path(grounder_file).name} + {Path(mgn_checkpoint or svc.SHIPPED_MGN).name}"
-    return Bench("tiny", built.grounder, built.predictor, built.view, Timers(), False, note)
+    note = f"{Path(grounder_file).name} + {Path(mgn_checkpoint or svc.SHIPPED_MGN).name}, {backend} backend"
+    return Bench("tiny", grounder, predictor, built.view, Timers(), False, note)
 
 
-def random_services(name: str, rig: Any, inference: Any) -> Bench:
+def random_services(name: str, rig: Any, inference: Any, backend: str = "torch") -> Bench:
     """A preset with random weights, configured as the shipped inference is (its views, pick and view)."""
     from ogrg_robot import language
     from ogrg_robot.canonical import CanonicalView
@@ -169,8 +185,9 @@ def random_services(name: str, rig: Any, inference: Any) -> Bench:
     model = build_ogrg_random(config)
     table_z = rig.config.workspace.table_z
     grounder = with_views(OGRGGrounder(model, load_tokenizer(config.text), config, check_instruction=language.parse,
-                                       inference=inference))
-    predictor = MGNGraspPredictor(build_mgn(config.mgn), config, inference=inference, table_z=table_z)
+                                       inference=inference, backend=backend))
+    predictor = MGNGraspPredictor(build_mgn(config.mgn), config, inference=inference, table_z=table_z,
+                                  backend=backend)
     view = CanonicalView.look_down(table_z) if inference.input_view == "canonical" else None
     return Bench(name, grounder, predictor, view, Timers(), True,
                     "random weights (no shipped checkpoint); the grasp step gets the named object's true mask")
@@ -192,12 +209,15 @@ def instrument(s: Bench) -> None:
     t.wrap(s.grounder, "scores", "scores (views, network, unletterbox, average)")
     t.wrap(inner, "prepare", "preprocess (letterbox, per view)")
     t.wrap(inner, "forward", "network call (tokenize, batch, forward)")
-    t.wrap(inner.model, "forward", "grounder network")
+    # The network's calls (the model, or its ONNX Runtime stand-in): the text prefix runs apart from the
+    # forward when the grounder computes it (not when it kept it for texts asked before).
+    t.wrap(inner.network, "forward", "grounder network")
+    t.wrap(inner.network, "text_prefix", "grounder text prefix")
     t.wrap(inner, "_candidates", "candidates (regions, objects in them)")
     t.wrap(inference, "fit_scores", "position / relation fit")
     t.wrap(inference, "likeliest_region", "likeliest region")
     t.wrap(s.predictor, "affordances", "MGN affordances (preprocess, forward, unletterbox)")
-    t.wrap(s.predictor.model, "affordance", "MGN network")
+    t.wrap(s.predictor.network, "affordance", "MGN network")
     t.wrap(mgn_grasp, "mask_interior", "mask interior")
     t.wrap(mgn_grasp, "ranked_grasps", "ranked grasps")
     t.wrap(mgn_grasp, "first_free", "checked pick (hand collisions)")
@@ -312,6 +332,8 @@ def main() -> None:
     parser.add_argument("--mgn-pick", default="checked", help="checked (shipped) or argmax (the paper's)")
     parser.add_argument("--checkpoint", type=Path, default=None, help="a grounder checkpoint in place of the shipped")
     parser.add_argument("--mgn-checkpoint", type=Path, default=None, help="an MGN checkpoint in place of the shipped")
+    parser.add_argument("--backend", default="torch", help="runs the networks: torch (eager PyTorch, shipped) or "
+                        "onnx (ONNX Runtime, the [onnx] extra)")
     parser.add_argument("--profile-top", type=int, default=25, help="cProfile entries to print (0: no profile pass)")
     args = parser.parse_args()
     from ogrg_robot.errors import OgrgError
@@ -322,6 +344,8 @@ def main() -> None:
         inference = InferenceConfig(views=args.views, mgn_pick=args.mgn_pick)
     except OgrgError as exc:
         parser.exit(2, f"error: {exc}\n")
+    if args.backend not in ("torch", "onnx"):
+        parser.exit(2, f"error: unknown --backend '{args.backend}'; choose torch or onnx\n")
     for name in args.presets:
         if name not in PRESETS:
             parser.exit(2, f"error: unknown preset '{name}'; choose from {', '.join(PRESETS)}\n")
@@ -335,8 +359,8 @@ def main() -> None:
     try:
         for name in args.presets:
             count = args.frames if name == "tiny" else max(3, args.frames // 4)
-            s = (shipped_services(rig, inference, args.checkpoint, args.mgn_checkpoint) if name == "tiny"
-                 else random_services(name, rig, inference))
+            s = (shipped_services(rig, inference, args.checkpoint, args.mgn_checkpoint, args.backend) if name == "tiny"
+                 else random_services(name, rig, inference, args.backend))
             r = bench(s, samples[:count], min(args.warmup, count), args.profile_top)
             report(r, s)
             first = first or r
@@ -348,7 +372,7 @@ def main() -> None:
           f"{load_before:.2f} before, {os.getloadavg()[0]:.2f} after; matmul 2048^3 {ceiling:.0f} GFLOP/s before, "
           f"{matmul_gflops():.0f} after; frames {frame.rgb.shape[1]}x{frame.rgb.shape[0]} from the simulated rig, "
           f"seed {args.seed}; views {inference.views or 'flips (the task default)'}, pick {inference.mgn_pick}, "
-          f"input view {inference.input_view}")
+          f"input view {inference.input_view}, {args.backend} backend")
     assert first is not None
     print(f"fps={first.frames / (sum(first.ms) / 1e3):.2f} pipeline/forward={sum(first.ms) / sum(first.forward_ms):.2f}")
 

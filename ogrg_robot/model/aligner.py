@@ -19,6 +19,14 @@ import torch.nn.functional as F
 from torch import nn
 
 
+def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, attn_mask: torch.Tensor | None = None,
+           scale: float | None = None) -> torch.Tensor:
+    """One-head SDPA on (B, N, C) tensors, run as (B, 1, N, C): the same numbers on CPU, and the form the ONNX
+    exporter translates (ogrg_robot.model.onnx_backend)."""
+    mask = None if attn_mask is None else attn_mask[:, None]
+    return F.scaled_dot_product_attention(q[:, None], k[:, None], v[:, None], attn_mask=mask, scale=scale)[:, 0]
+
+
 class FeatureGate(nn.Module):
     """g(x) = x * tanh(W2 ReLU(W1 x)), the gate of LAVT's language pathway; W2 = 0 at init so g(x) = 0."""
 
@@ -64,9 +72,7 @@ class BiAligner(nn.Module):
         pixels = self.norm_v(f_in_vd).reshape(B, H * W, C)
         keep = text_mask.bool()
         # eq 1; SDPA's default scale is 1/sqrt(query dim) = 1/sqrt(C_i)
-        cross_v = F.scaled_dot_product_attention(
-            self.q_v(pixels), self.k_v(f_in_l), self.v_v(f_in_l), attn_mask=keep[:, None, :]
-        )
+        cross_v = attend(self.q_v(pixels), self.k_v(f_in_l), self.v_v(f_in_l), attn_mask=keep[:, None, :])
         # As LAVT's pixel-word attention, the language-attended features gate the pixels' own
         # features (element-wise) before the 1x1 conv: without the product f_back_v is a mix of word
         # vectors only, and the RGA head, which reads f_back_v, would see no visual detail.
@@ -85,7 +91,7 @@ class BiAligner(nn.Module):
         queries move to C_i, the attention averages pixels in C_i, and only L averages go through Wv.
         """
         q = self.q_l(f_in_l) @ self.k_l.weight  # (B, L, C_i)
-        mixed = F.scaled_dot_product_attention(q, pixels, pixels, scale=self.k_l.out_features ** -0.5)
+        mixed = attend(q, pixels, pixels, scale=self.k_l.out_features ** -0.5)
         return self.v_l(mixed)
 
     def cross_l_reference(self, f_in_l: torch.Tensor, pixels: torch.Tensor) -> torch.Tensor:

@@ -20,9 +20,11 @@ frame's size:
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -30,6 +32,7 @@ from scipy import ndimage
 from scipy.special import expit  # a sigmoid that does not overflow on large logits
 
 from ogrg_robot import language
+from ogrg_robot.errors import OgrgError
 from ogrg_robot.grasp.geometric import mask_position
 from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.language.query import Between, Relation
@@ -45,6 +48,7 @@ MIN_REGION_SHARE = 2.5e-4  # of the frame: a smaller region of the noun's mask i
 # How likeliest_region scores each region (InferenceConfig.region_rule).
 REGION_SCORES = {"mean": ndimage.mean, "mass": ndimage.sum}
 TEXTS_PER_BATCH = 4  # a noun asked as each of its categories (up to every one) runs in batches of this many texts
+PREFIXES_KEPT = 16  # batches of texts whose text prefix the grounder keeps (a trial's instruction and its nouns)
 
 
 @dataclass(frozen=True)
@@ -74,7 +78,10 @@ class OGRGGrounder:
 
     def __init__(self, model: torch.nn.Module, tokenizer, config: OGRGConfig, device: str | torch.device = "cpu",
                  check_instruction: Callable[[str], object] | None = None,
-                 inference: InferenceConfig = DEFAULT_INFERENCE) -> None:
+                 inference: InferenceConfig = DEFAULT_INFERENCE, backend: str = "torch") -> None:
+        from ogrg_robot.model.onnx_backend import check_backend
+
+        check_backend(backend)
         self.model = model.to(device).eval()
         # Channels-last weights where the convolutions are (the rest is attention and linear layers):
         # the depth branch and the head run ~1.2x faster on CPU, same results. Inference only:
@@ -91,6 +98,20 @@ class OGRGGrounder:
         self.inference = inference
         self.relations = inference.relations_for(config.task)
         self.mask_threshold = inference.threshold_for(config.mask_threshold)
+        # What runs the network: the model itself, or its ONNX Runtime export (the same inputs and outputs).
+        self.backend = backend
+        self.network: Any = self.model
+        if backend == "onnx":
+            from ogrg_robot.model.ogrg import OGRG
+            from ogrg_robot.model.onnx_backend import OnnxOGRG
+
+            if self.device.type != "cpu" or not isinstance(self.model, OGRG):
+                raise OgrgError(f"the onnx backend runs an OGRG network on the CPU, not a {type(self.model).__name__} "
+                                f"on {self.device}: use the torch backend")
+            self.network = OnnxOGRG(self.model)
+        # The words' features before the first aligner, per batch of texts: a trial asks the same instruction
+        # frame after frame (an OGRG network only; stand-in models in tests take plain texts).
+        self._prefixes: OrderedDict[bytes, torch.Tensor] = OrderedDict()
 
     # -- the network ------------------------------------------------------------------------
 
@@ -104,13 +125,28 @@ class OGRGGrounder:
         """The network on a batch: ``texts`` holds, for each text in turn, one text per input (text ``k`` goes
         with ``inputs[k % len(inputs)]``); every output has one row per text."""
         ids, attn = tokenize(self.tokenizer, list(texts), self.config.max_tokens, pad_to_max=False)
-        return self.model(
+        ids, attn = ids.to(self.device), attn.to(self.device)
+        extra = {"text_prefix": self.text_prefix(ids, attn)} if hasattr(self.network, "text_prefix") else {}
+        return self.network(
             torch.stack([x.image for x in inputs]).to(self.device),
             torch.stack([x.depth for x in inputs]).to(self.device) if self.config.use_depth else None,
-            ids.to(self.device),
-            attn.to(self.device),
+            ids,
+            attn,
             texts_per_image=len(texts) // len(inputs),
+            **extra,
         )
+
+    def text_prefix(self, ids: torch.Tensor, attn: torch.Tensor) -> torch.Tensor:
+        """The network's text prefix for these token rows, kept for the last PREFIXES_KEPT batches of texts."""
+        key = b"".join((str(tuple(ids.shape)).encode(), ids.cpu().numpy().tobytes(), attn.cpu().numpy().tobytes()))
+        hidden = self._prefixes.get(key)
+        if hidden is None:
+            hidden = self._prefixes[key] = self.network.text_prefix(ids, attn)
+            while len(self._prefixes) > PREFIXES_KEPT:
+                self._prefixes.popitem(last=False)
+        else:
+            self._prefixes.move_to_end(key)
+        return hidden
 
     def scores(self, frame: RGBDFrame, texts: list[str]) -> TextScores:
         """The network on the frame with each text, in one batch."""
@@ -252,14 +288,15 @@ def likeliest_region(mask: np.ndarray, score: np.ndarray, rule: str = "mean") ->
 
 def load_grounder(path: str | Path, device: str | torch.device = "cpu", expect: str | None = None, *,
                   inference: InferenceConfig = DEFAULT_INFERENCE,
-                  check_instruction: Callable[[str], object] | None = None) -> OGRGGrounder:
+                  check_instruction: Callable[[str], object] | None = None, backend: str = "torch") -> OGRGGrounder:
     """An OGRGGrounder from a checkpoint (its tokenizer from the config's text source, offline).
 
-    One view: ``views.with_views`` wraps it in the test-time views ``inference`` names.
+    One view: ``views.with_views`` wraps it in the test-time views ``inference`` names. ``backend``: "torch", or
+    "onnx" (ONNX Runtime, ``onnx_backend``).
     """
     from ogrg_robot.model.backbones import load_tokenizer
     from ogrg_robot.model.checkpoint import load_ogrg
 
     model, config = load_ogrg(path, expect=expect, device=device)
     return OGRGGrounder(model, load_tokenizer(config.text), config, device=device,
-                        check_instruction=check_instruction, inference=inference)
+                        check_instruction=check_instruction, inference=inference, backend=backend)

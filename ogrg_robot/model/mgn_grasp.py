@@ -14,11 +14,13 @@ the fixed opening l* (config.mgn.opening_width). ``maps={"affordance": A}`` with
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 from scipy import ndimage
 
+from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.model.config import OGRGConfig
 from ogrg_robot.model.inference_config import DEFAULT_INFERENCE, InferenceConfig
@@ -54,13 +56,25 @@ class MGNGraspPredictor:
     name = "mgn"
 
     def __init__(self, model: MGN, config: OGRGConfig, device: str | torch.device = "cpu",
-                 inference: InferenceConfig = DEFAULT_INFERENCE, table_z: float = 0.0) -> None:
+                 inference: InferenceConfig = DEFAULT_INFERENCE, table_z: float = 0.0, backend: str = "torch") -> None:
+        from ogrg_robot.model.onnx_backend import check_backend
+
+        check_backend(backend)
         self.model = model.to(device).eval().to(memory_format=torch.channels_last)  # all convolutions: faster on CPU
         self.config = config
         self.device = torch.device(device)
         self.pick = inference.mgn_pick
         self.table_z = table_z  # the table's height in the base frame: the collision check ignores it
         self.name = "mgn" if self.pick == "checked" else f"mgn-{self.pick}"  # reports tell the two apart
+        # What runs the network: the model itself, or its ONNX Runtime export (onnx_backend).
+        self.backend = backend
+        self.network: Any = self.model
+        if backend == "onnx":
+            from ogrg_robot.model.onnx_backend import OnnxMGN
+
+            if self.device.type != "cpu":
+                raise OgrgError(f"the onnx backend runs on the CPU, not on {self.device}: use the torch backend")
+            self.network = OnnxMGN(self.model, config.mgn.image_size)
 
     @torch.inference_mode()
     def affordances(self, frame: RGBDFrame, mask: np.ndarray) -> np.ndarray:
@@ -68,7 +82,7 @@ class MGNGraspPredictor:
         size = self.config.mgn.image_size
         x = prepare_frame(frame.rgb, frame.depth, size)
         m = letterbox_array(mask.astype(np.float32), x.box, nearest=True)
-        a = self.model.affordance(
+        a = self.network.affordance(
             x.image[None].to(self.device), x.depth[None].to(self.device),
             torch.from_numpy(m)[None, None].to(self.device),
         )[0].float().cpu().numpy()
@@ -147,10 +161,11 @@ def first_free(grasps: list[PixelGrasp], frame: RGBDFrame, mask: np.ndarray, tab
 
 
 def load_predictor(path: str | Path, device: str | torch.device = "cpu", expect: str | None = None, *,
-                   inference: InferenceConfig = DEFAULT_INFERENCE, table_z: float = 0.0) -> MGNGraspPredictor:
+                   inference: InferenceConfig = DEFAULT_INFERENCE, table_z: float = 0.0,
+                   backend: str = "torch") -> MGNGraspPredictor:
     """An MGNGraspPredictor from a checkpoint holding an MGN (its pick rule from ``inference``; ``table_z``: the
-    rig's table height, which the hand-collision check ignores)."""
+    rig's table height, which the hand-collision check ignores; ``backend``: "torch" or "onnx")."""
     from ogrg_robot.model.checkpoint import load_mgn
 
     model, config = load_mgn(path, expect=expect, device=device)
-    return MGNGraspPredictor(model, config, device=device, inference=inference, table_z=table_z)
+    return MGNGraspPredictor(model, config, device=device, inference=inference, table_z=table_z, backend=backend)

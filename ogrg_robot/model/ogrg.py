@@ -112,11 +112,14 @@ class OGRG(nn.Module):
         input_ids: torch.Tensor,
         attention_mask: torch.Tensor,
         texts_per_image: int = 1,
+        text_prefix: torch.Tensor | None = None,
     ) -> OGRGFeatures:
         """Work that reads one input alone runs once per distinct input: the depth branch, the patch
         embedding and Swin stage 1 once per image (each serves ``texts_per_image`` rows), and the
         BERT layers before the first aligner once per distinct text. The grounder's batches (texts x
-        flipped views, many texts alike) run those parts once instead of once per row; results are unchanged."""
+        flipped views, many texts alike) run those parts once instead of once per row; results are unchanged.
+        ``text_prefix``: ``self.text_prefix(input_ids, attention_mask)`` computed before (the grounder keeps it
+        for an instruction asked again)."""
         cfg = self.config
         size = cfg.image_size
         if image.shape[-2:] != (size, size):
@@ -127,18 +130,33 @@ class OGRG(nn.Module):
         if image.shape[0] * texts_per_image != input_ids.shape[0]:
             raise OgrgError(f"OGRG got {image.shape[0]} images for {input_ids.shape[0]} texts "
                             f"at {texts_per_image} texts per image")
-        text_mask = attention_mask.bool()
-        f_d = self.depth(depth).permute(0, 2, 3, 1) if self.depth is not None else None
-        groups = cfg.text.layers_per_stage() if cfg.bidirectional else (cfg.text.num_layers, 0, 0, 0)
+        hidden = self.text_prefix(input_ids, attention_mask) if text_prefix is None else text_prefix
+        return self.fused_features(image, depth, hidden, attention_mask, texts_per_image)
+
+    def text_groups(self) -> tuple[int, ...]:
+        """BERT layers run in each stage (the first group before the first aligner)."""
+        cfg = self.config
+        return tuple(cfg.text.layers_per_stage()) if cfg.bidirectional else (cfg.text.num_layers, 0, 0, 0)
+
+    def text_prefix(self, input_ids: torch.Tensor, attention_mask: torch.Tensor) -> torch.Tensor:
+        """The words' features before the first aligner (embedding + the first BERT group), one row per text:
+        they read the text alone, so they run once per distinct text."""
         words_ids, words_mask, row_of = input_ids, attention_mask, None
         if input_ids.shape[0] > 1:
             words, row_of = torch.unique(torch.cat([input_ids, attention_mask.to(input_ids)], dim=1), dim=0,
                                          return_inverse=True)
             words_ids, words_mask = words[:, : input_ids.shape[1]], words[:, input_ids.shape[1]:]
         hidden = self.text.embed(words_ids)
-        hidden = self.text.run_layers(hidden, self.text.layer_mask(hidden, words_mask), 0, groups[0])
-        if row_of is not None:
-            hidden = hidden[row_of]
+        hidden = self.text.run_layers(hidden, self.text.layer_mask(hidden, words_mask), 0, self.text_groups()[0])
+        return hidden if row_of is None else hidden[row_of]
+
+    def fused_features(self, image: torch.Tensor, depth: torch.Tensor | None, hidden: torch.Tensor,
+                       attention_mask: torch.Tensor, texts_per_image: int) -> OGRGFeatures:
+        """The stages from the text prefix ``hidden`` (one row per text) on: see ``features``."""
+        cfg = self.config
+        text_mask = attention_mask.bool()
+        f_d = self.depth(depth).permute(0, 2, 3, 1) if self.depth is not None and depth is not None else None
+        groups = self.text_groups()
         mask4d = self.text.layer_mask(hidden, attention_mask)
 
         x = self.visual.patch_embed(image)  # (B, H/4, W/4, C_1)
@@ -183,18 +201,22 @@ class OGRG(nn.Module):
         input_ids: torch.Tensor,
         attention_mask: torch.Tensor,
         texts_per_image: int = 1,
+        text_prefix: torch.Tensor | None = None,
     ) -> dict[str, torch.Tensor]:
         """``texts_per_image`` > 1: ``image`` and ``depth`` hold N images, each shared by that many texts:
         row ``t * N + v`` of ``input_ids`` reads image ``v``, so each image's text-free work runs once
         (see ``features``). Outputs have one row per text."""
-        feats = self.features(image, depth, input_ids, attention_mask, texts_per_image)
-        head_in = feats.visual if self.config.task == "rgs" else feats.visual_back
-        y = self.head.decode(head_in)
+        feats = self.features(image, depth, input_ids, attention_mask, texts_per_image, text_prefix)
+        y = self.head.decode(self.head_inputs(feats))
         out = upsample(self.head.predict(y), image.shape[-2:])
         maps = {name: out[:, i : i + 1] for i, name in enumerate(self.outputs)}
         if self.reference is not None and self.training:  # only the auxiliary loss reads it
             maps["reference"] = upsample(self.reference(y), image.shape[-2:])
         return maps
+
+    def head_inputs(self, feats: OGRGFeatures) -> list[torch.Tensor]:
+        """V_i, what the head reads: f_v (RGS) or f_back_v (RGA)."""
+        return feats.visual if self.config.task == "rgs" else feats.visual_back
 
     # ------------------------------------------------------------------------------------
     def parts(self) -> dict[str, list[nn.Module]]:

@@ -1,0 +1,133 @@
+"""The shipped inference after the speed work answers as before: the same masks and grasps on 100 frames.
+
+tests/data/inference_reference.npz holds the masks and grasps of the shipped inference (the shipped weights, four
+flipped views, geometric relations, the checked MGN pick) on 100 frames of the simulated rig, recorded by
+benchmarks/make_inference_reference.py from the code before the speed work (commit 0d35308). The frames are drawn
+again here by the same seeded code, and their digests are checked first, so a frame rendered differently is told
+apart from an inference that answers differently. The torch backend must give exactly the recorded outputs; the
+ONNX Runtime backend, whose fused kernels round differently, must agree within the tolerance stated below.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+import make_inference_reference as reference  # noqa: E402  (benchmarks/ is not a package)
+
+# The ONNX backend's tolerance against the recorded (eager) outputs, on every frame: the mask's IoU with the
+# recorded one, the grasp's pixel distance (px), its angle and depth, its affordance.
+ONNX_MASK_IOU = 0.99
+ONNX_GRASP_PX = 2.0
+ONNX_DEPTH_M = 1e-3
+ONNX_QUALITY = 1e-3
+ONNX_FRAMES = 30  # of the 100: the export and a second pass over all would double the test's time
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    data = np.load(reference.DEFAULT_OUT)
+    shape = tuple(int(n) for n in data["mask_shape"])
+    masks = np.unpackbits(data["masks"], axis=1)[:, : shape[0] * shape[1]].reshape(-1, *shape).astype(bool)
+    assert len(masks) == 100 and tuple(data["grasp_fields"]) == reference.GRASP_FIELDS
+    return data, masks
+
+
+@pytest.fixture
+def reference_threads(recorded):
+    """torch's thread count as the reference was recorded: the MGN's last digits depend on it."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(int(recorded[0]["threads"]))
+    yield
+    torch.set_num_threads(n)
+
+
+def outputs(count: int, seed: int, backend: str, data) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(mask, grasp fields) per frame, after checking each frame is the recorded one."""
+    got = []
+    for i, (instruction, digest, mask, grasp) in enumerate(reference.shipped_outputs(count, seed, backend)):
+        assert instruction == data["instructions"][i], f"frame {i}: the scene draws another instruction"
+        assert digest == data["digests"][i], (f"frame {i} renders differently from the recorded one: the simulated "
+                                              "rig changed, not the inference")
+        fields = np.full(len(reference.GRASP_FIELDS), np.nan) if grasp is None else \
+            np.array([getattr(grasp, f) for f in reference.GRASP_FIELDS], dtype=np.float64)
+        got.append((mask, fields))
+    return got
+
+
+@pytest.mark.slow
+def test_the_torch_pipeline_gives_the_recorded_masks_and_grasps_on_100_frames(recorded, reference_threads):
+    data, masks = recorded
+    got = outputs(100, int(data["seed"]), "torch", data)
+    assert len(got) == 100
+    for i, (mask, grasp) in enumerate(got):
+        assert np.array_equal(mask, masks[i]), f"frame {i} ('{data['instructions'][i]}'): the mask differs in " \
+                                               f"{int((mask != masks[i]).sum())} pixels"
+        np.testing.assert_array_equal(grasp, data["grasps"][i], err_msg=f"frame {i}: the grasp differs")
+    assert sum(m.any() for m, _ in got) >= 90 and sum(not np.isnan(g[0]) for _, g in got) >= 90  # not vacuous
+
+
+@pytest.mark.slow
+def test_the_onnx_backend_gives_the_recorded_masks_and_grasps_within_its_tolerance(recorded, reference_threads):
+    data, masks = recorded
+    got = outputs(ONNX_FRAMES, int(data["seed"]), "onnx", data)
+    fields = {f: k for k, f in enumerate(reference.GRASP_FIELDS)}
+    for i, (mask, grasp) in enumerate(got):
+        union = (mask | masks[i]).sum()
+        iou = (mask & masks[i]).sum() / union if union else 1.0
+        assert iou >= ONNX_MASK_IOU, f"frame {i}: mask IoU {iou:.4f} with the torch backend's"
+        want = data["grasps"][i]
+        assert np.isnan(grasp[0]) == np.isnan(want[0]), f"frame {i}: a grasp on one backend only"
+        if np.isnan(want[0]):
+            continue
+        u, v, angle, depth, quality = (fields[f] for f in ("u", "v", "angle", "depth", "quality"))
+        assert np.hypot(grasp[u] - want[u], grasp[v] - want[v]) <= ONNX_GRASP_PX, f"frame {i}: grasp moved"
+        assert grasp[angle] == pytest.approx(want[angle]), f"frame {i}: another grasp angle"
+        assert abs(grasp[depth] - want[depth]) <= ONNX_DEPTH_M and abs(grasp[quality] - want[quality]) <= ONNX_QUALITY
+
+
+def test_an_instruction_asked_again_reuses_its_text_features_and_answers_the_same():
+    from ogrg_robot import services
+    from ogrg_robot.model.inference import load_grounder
+    from ogrg_robot.model.views import with_views
+    from ogrg_robot.rig import sim_config
+    from ogrg_robot.sim import scenes
+    from ogrg_robot.sim.rig import open_sim_rig
+
+    rig = open_sim_rig(sim_config(), seed=0, scene=scenes.demo_scene())
+    try:
+        frame = rig.camera.capture()
+    finally:
+        rig.close()
+    inner = load_grounder(services.SHIPPED_GROUNDER)
+    grounder = with_views(inner)
+    calls = []
+    prefix = inner.network.text_prefix
+    inner.network.text_prefix = lambda *a: calls.append(1) or prefix(*a)
+    first = grounder.ground(frame, "pick up the green sponge")
+    again = grounder.ground(frame, "pick up the green sponge")
+    other = grounder.ground(frame, "pick up the mustard bottle on the left")
+    assert len(calls) == 2  # the repeated instruction's text features came from the grounder's store
+    np.testing.assert_array_equal(again.score, first.score)
+    np.testing.assert_array_equal(again.mask, first.mask)
+    assert not np.array_equal(other.mask, first.mask)
+
+
+def test_an_unknown_backend_is_refused_by_name():
+    from ogrg_robot import services
+    from ogrg_robot.errors import OgrgError
+    from ogrg_robot.model.inference import load_grounder
+    from ogrg_robot.model.mgn_grasp import load_predictor
+
+    with pytest.raises(OgrgError, match="unknown backend 'tensorrt'; choose one of torch, onnx"):
+        load_grounder(services.SHIPPED_GROUNDER, backend="tensorrt")
+    with pytest.raises(OgrgError, match="unknown backend 'gpu'"):
+        load_predictor(services.SHIPPED_MGN, backend="gpu")
