@@ -107,7 +107,8 @@ def make_grounder(name: str, rig: Rig | None, checkpoint: Path | None = None, ta
         from ogrg_robot import language
 
         check_instruction = language.parse
-    return with_views(load_grounder(path, inference=inference, check_instruction=check_instruction))
+    return with_views(load_grounder(path, inference=inference, check_instruction=check_instruction,
+                                    backend=inference.backend))
 
 
 def make_predictor(name: str, checkpoint: Path | None = None, inference: InferenceConfig = DEFAULT_INFERENCE,
@@ -126,7 +127,7 @@ def make_predictor(name: str, checkpoint: Path | None = None, inference: Inferen
                         "or pass --grasp geometric")
     from ogrg_robot.model.mgn_grasp import load_predictor
 
-    return load_predictor(path, inference=inference, table_z=table_z)
+    return load_predictor(path, inference=inference, table_z=table_z, backend=inference.backend)
 
 
 def build_services(rig: Rig | None, choice: Choice, *, checkpoint: Path | None = None,

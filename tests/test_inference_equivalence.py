@@ -131,3 +131,17 @@ def test_an_unknown_backend_is_refused_by_name():
         load_grounder(services.SHIPPED_GROUNDER, backend="tensorrt")
     with pytest.raises(OgrgError, match="unknown backend 'gpu'"):
         load_predictor(services.SHIPPED_MGN, backend="gpu")
+
+
+@pytest.mark.slow
+def test_a_trial_runs_on_the_onnx_backend_from_the_command_line(tmp_path):
+    from typer.testing import CliRunner
+
+    from ogrg_robot.cli import app
+
+    result = CliRunner().invoke(app, ["trial", "--backend", "onnx", "--instruction",
+                                      "pass the mustard bottle below the sponge", "--data-dir", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert "grounded: mustard_bottle (instance 2)" in result.output
+    assert "right object; grasped" in result.output
+

@@ -13,6 +13,7 @@ import typer
 from ogrg_robot.cli.options import (
     INFERENCE,
     AllRegions,
+    Backend,
     Checkpoint,
     GraspName,
     GrounderName,
@@ -91,6 +92,7 @@ def evaluate(
     mask_threshold: MaskThreshold = None,
     mgn_pick: MgnPick = None,
     input_view: InputView = None,
+    backend: Backend = None,
     workers: Annotated[int | None, typer.Option(
         help="Grasp protocols: processes, one simulated rig each (default: 2, or 1 on a one-core machine). They run "
              "the same cases; with a network a few can end differently, as its float sums change with the threads "
@@ -117,7 +119,7 @@ def evaluate(
         checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
         inference=inference_config(inference=inference, views=views, relations=relations, all_regions=all_regions,
                                    region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
-                                   input_view=input_view),
+                                   input_view=input_view, backend=backend),
         workers=default_workers() if workers is None else workers, json_out=json_out, rig=rig, sim=sim, domain=domain,
         vary=vary)
     raise typer.Exit(run_eval_command(request))

@@ -70,13 +70,18 @@ MgnPick = Annotated[str | None, typer.Option(
     help="MGN grasp: checked (the best free grasp on the mask's interior) or argmax (the paper's rule: the best "
          f"anywhere on the mask). {_OF_SETTING} (shipped: checked).")]
 
+Backend = Annotated[str | None, typer.Option(
+    help="What runs the networks: torch (PyTorch) or onnx (ONNX Runtime: `pip install 'ogrg-robot[onnx]'`; the same "
+         "masks and grasps, about 1.5x faster network forwards on a CPU; the first run exports the graphs, ~30 s "
+         "each, cached under ~/.cache/ogrg_robot/onnx). Default: torch.")]
+
 INFERENCE = "shipped"  # the commands' default --inference
 
 
 def inference_config(*, inference: str = INFERENCE, views: str | None = None, relations: str | None = None,
                      all_regions: bool | None = None, region_rule: str | None = None,
                      mask_threshold: float | None = None, mgn_pick: str | None = None,
-                     input_view: str | None = None) -> InferenceConfig:
+                     input_view: str | None = None, backend: str | None = None) -> InferenceConfig:
     """The named setting ``inference`` with each option that was given (not None) in its place; an unknown
     name or value is refused by name."""
     base = named_inference(inference)
@@ -87,7 +92,8 @@ def inference_config(*, inference: str = INFERENCE, views: str | None = None, re
         region_rule=base.region_rule if region_rule is None else region_rule,
         mask_threshold=base.mask_threshold if mask_threshold is None else mask_threshold,
         mgn_pick=base.mgn_pick if mgn_pick is None else mgn_pick,
-        input_view=base.input_view if input_view is None else input_view)
+        input_view=base.input_view if input_view is None else input_view,
+        backend=base.backend if backend is None else backend)
 
 
 def yes_no(value: str | None, name: str) -> bool | None:

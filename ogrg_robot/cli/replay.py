@@ -11,6 +11,7 @@ import typer
 from ogrg_robot.cli.options import (
     INFERENCE,
     AllRegions,
+    Backend,
     DataDir,
     Inference,
     InputView,
@@ -58,6 +59,7 @@ def replay(
     mask_threshold: MaskThreshold = None,
     mgn_pick: MgnPick = None,
     input_view: InputView = None,
+    backend: Backend = None,
     repair: Annotated[bool, typer.Option(help="Complete a recording whose writer was killed.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
     data_dir: DataDir = None,
@@ -67,7 +69,7 @@ def replay(
         refs=refs, headless=headless, checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint, grasp=grasp,
         inference=inference_config(inference=inference, views=views, relations=relations, all_regions=all_regions,
                                    region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
-                                   input_view=input_view),
+                                   input_view=input_view, backend=backend),
         repair=repair, as_json=json_out, data_dir=data_dir)
     raise typer.Exit(run_replay(request))
 

@@ -16,6 +16,7 @@ import typer
 from ogrg_robot.cli.options import (
     INFERENCE,
     AllRegions,
+    Backend,
     Checkpoint,
     DataDir,
     GraspName,
@@ -97,6 +98,7 @@ def trial(
     mask_threshold: MaskThreshold = None,
     mgn_pick: MgnPick = None,
     input_view: InputView = None,
+    backend: Backend = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Perceive, ground, plan and record; do not move.")] = False,
     yes: Annotated[bool, typer.Option(
         "--yes", "-y", help="Real rigs: skip the confirmation before the first motion (a gripper that reads "
@@ -127,7 +129,7 @@ def trial(
         checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint,
         inference=inference_config(inference=inference, views=views, relations=relations, all_regions=all_regions,
                                    region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
-                                   input_view=input_view),
+                                   input_view=input_view, backend=backend),
         dry_run=dry_run, assume_yes=yes, view=view, operator=operator, grounded=yes_no(grounded, "grounded"),
         grasped=yes_no(grasped, "grasped"), data_dir=data_dir, sim=sim, no_input=no_input, quiet=quiet)
     with serving(serve, serve_port) as live:

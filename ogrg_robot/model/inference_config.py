@@ -49,6 +49,7 @@ MGN_PICKS = ("checked", "argmax")
 # "canonical": the frame re-projected into the training camera through depth and T_base_camera (any camera
 # pose); "camera": the frame as the camera took it (the paper's).
 INPUT_VIEWS = ("canonical", "camera")
+BACKENDS = ("torch", "onnx")  # what runs the networks: PyTorch, or ONNX Runtime (model/onnx_backend.py)
 
 # The defaults of the options that depend on the model's task: (views, relations).
 TASK_DEFAULTS: dict[str, tuple[str, str]] = {"rga": ("flips", "geometric"), "rgs": ("none", "network")}
@@ -70,6 +71,7 @@ class InferenceConfig:
     mask_threshold: float | None = None  # None: the checkpoint's (0.4 for the shipped grounding model)
     mgn_pick: str = "checked"  # MGN_PICKS
     input_view: str = "canonical"  # INPUT_VIEWS
+    backend: str = "torch"  # BACKENDS: the same masks and grasps (tests/test_inference_equivalence.py)
 
     def __post_init__(self) -> None:
         _check_choice("views", self.views, VIEWS)
@@ -77,6 +79,7 @@ class InferenceConfig:
         _check_choice("region-rule", self.region_rule, REGION_RULES)
         _check_choice("mgn-pick", self.mgn_pick, MGN_PICKS)
         _check_choice("input-view", self.input_view, INPUT_VIEWS)
+        _check_choice("backend", self.backend, BACKENDS)
         if self.mask_threshold is not None and not 0.0 < self.mask_threshold < 1.0:
             raise OgrgError(f"--mask-threshold {self.mask_threshold} is not a probability: "
                             "give a value between 0 and 1")

@@ -30,12 +30,12 @@ from torch import nn
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.model.heads import upsample
+from ogrg_robot.model.inference_config import BACKENDS
 
 if TYPE_CHECKING:
     from ogrg_robot.model.mgn import MGN
     from ogrg_robot.model.ogrg import OGRG
 
-BACKENDS = ("torch", "onnx")
 FORMAT = 1  # bump when what is exported changes: old cache files are then not read
 MAX_ROWS, MAX_WORDS = 512, 512  # export bounds of the grounder's dynamic axes
 
