@@ -346,12 +346,28 @@ def recording_file(ref: str | Path) -> Path | None:
 
 
 def load_trial_inputs(path: str | Path) -> tuple[RGBDFrame, str, np.ndarray | None, PixelGrasp | None]:
-    """The first recorded frame, the instruction, the recorded target mask and grasp.
+    """The first recorded frame, the instruction, the recorded target mask and grasp (``recorded_inputs``)."""
+    inputs = recorded_inputs(RecordingFile(path))
+    return inputs.frame, inputs.instruction, inputs.mask, inputs.grasp
+
+
+@dataclass
+class RecordedInputs:
+    """What a trial's models were given and answered, as its recording holds them."""
+
+    frame: RGBDFrame
+    instruction: str
+    kind: str | None
+    mask: np.ndarray | None
+    grasp: PixelGrasp | None
+
+
+def recorded_inputs(recording: RecordingFile) -> RecordedInputs:
+    """The first recorded frame, the instruction and its kind, the recorded target mask and grasp.
 
     The frame's ``timestamp`` is its time on the trial timeline (s); intrinsics and pose
     come back at float32 precision. Mask and grasp are None when the trial stopped before them.
     """
-    recording = RecordingFile(path)
     rgb = recording.image(R.RGB, "Image")
     depth = recording.image(R.DEPTH, "DepthImage")
     pinhole = recording.first(R.IMAGE, "Pinhole:image_from_camera")
@@ -372,14 +388,15 @@ def load_trial_inputs(path: str | Path) -> tuple[RGBDFrame, str, np.ndarray | No
         rgb=rgb.astype(np.uint8), depth=depth.astype(np.float32), intrinsics=intrinsics,
         T_base_camera=T, timestamp=float(pinhole[0] or 0.0),
     )
-    instruction, _ = _instruction(recording)
+    instruction, kind = _instruction(recording)
     mask_image = recording.image(R.TARGET_MASK, "SegmentationImage")
     mask = None if mask_image is None else mask_image.astype(bool)
     params = _json(recording.text(R.GRASP_PARAMS, which="first"))
     grasp = None
     if params is not None:
-        grasp = PixelGrasp(params["u"], params["v"], params["angle"], params["width"], params["depth"], params.get("quality", 1.0))
-    return frame, instruction or "", mask, grasp
+        grasp = PixelGrasp(params["u"], params["v"], params["angle"], params["width"], params["depth"],
+                           params.get("quality", 1.0))
+    return RecordedInputs(frame, instruction or "", kind, mask, grasp)
 
 
 def mask_iou(a: np.ndarray | None, b: np.ndarray | None) -> float:

@@ -13,8 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ogrg_robot import record as R
-from ogrg_robot.errors import OgrgError
-from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
+from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.perception import PixelGrasp
 
 
@@ -52,41 +51,18 @@ def _series(recording, entity: str) -> tuple[np.ndarray, np.ndarray]:
 
 def read_trial(path: str | Path) -> RecordedTrial:
     """The recording at ``path``; OgrgError (one line naming the file) when it is missing, corrupt or has no frame."""
-    from ogrg_robot.replay import RecordingFile, _col_major, _instruction, _json
+    from ogrg_robot.replay import RecordingFile, _json, recorded_inputs
 
     recording = RecordingFile(path)
-    rgb = recording.image(R.RGB, "Image")
-    depth = recording.image(R.DEPTH, "DepthImage")
-    pinhole = recording.first(R.IMAGE, "Pinhole:image_from_camera")
-    if rgb is None or depth is None or pinhole is None:
-        raise OgrgError(f"{recording.path} has no camera frame: the trial stopped before perception")
-    K = _col_major(pinhole[1].as_py()[0], 3)
-    h, w = depth.shape[:2]
-    intrinsics = CameraIntrinsics(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), int(w), int(h))
-    T = np.eye(4)
-    translation = recording.first(R.CAMERA, "Transform3D:translation")
-    rotation = recording.first(R.CAMERA, "Transform3D:mat3x3")
-    if translation is not None:
-        T[:3, 3] = translation[1].as_py()[0]
-    if rotation is not None:
-        T[:3, :3] = _col_major(rotation[1].as_py()[0], 3)
-    frame = RGBDFrame(rgb=rgb.astype(np.uint8), depth=depth.astype(np.float32), intrinsics=intrinsics,
-                      T_base_camera=T, timestamp=float(pinhole[0] or 0.0))
-    instruction, kind = _instruction(recording)
-    mask_image = recording.image(R.TARGET_MASK, "SegmentationImage")
-    params = _json(recording.text(R.GRASP_PARAMS, which="first"))
-    grasp = None
-    if params is not None:
-        grasp = PixelGrasp(params["u"], params["v"], params["angle"], params["width"], params["depth"],
-                           params.get("quality", 1.0))
+    inputs = recorded_inputs(recording)
     # The measured trajectory: joint k's samples share their stamps (one log call per batch of states).
     series = [_series(recording, R.joint_entity(R.MEASURED_JOINTS, k)) for k in range(R.N_ARM_JOINTS)]
     n = min(len(s[0]) for s in series)
     joint_times = series[0][0][:n] if n else np.zeros(0)
     joints = np.stack([s[1][:n] for s in series], axis=1) if n else np.zeros((0, R.N_ARM_JOINTS))
     return RecordedTrial(
-        trial_id=recording.recording_id, frame=frame, instruction=instruction or "", kind=kind,
-        mask=None if mask_image is None else mask_image.astype(bool), grasp=grasp,
+        trial_id=recording.recording_id, frame=inputs.frame, instruction=inputs.instruction, kind=inputs.kind,
+        mask=inputs.mask, grasp=inputs.grasp,
         verdict=_json(recording.text(R.VERDICT)), joint_times=joint_times, joints=joints,
         objects=_objects(recording))
 
