@@ -69,20 +69,14 @@ def outlined_picture(frame: RGBDFrame, masks: list[np.ndarray], path: Path,
     mask) tinted, so the operator sees what the robot chose."""
     import cv2
 
+    from ogrg_robot.pictures import draw_number, save_picture
+
     image = np.ascontiguousarray(frame.rgb[:, :, ::-1]).copy()  # OpenCV draws and writes BGR
     if highlight is not None and highlight.shape == image.shape[:2]:
         image[highlight] = (0.5 * image[highlight] + 0.5 * np.array([200, 0, 255])).astype(np.uint8)
-    radius = max(9, frame.rgb.shape[0] // 40)
     for number, mask in enumerate(masks, 1):
         contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         cv2.drawContours(image, contours, -1, (0, 255, 255), 2)
         v, u = (int(round(float(c))) for c in np.argwhere(mask).mean(axis=0))
-        cv2.circle(image, (u, v), radius, (255, 255, 255), -1)
-        cv2.circle(image, (u, v), radius, (0, 0, 0), 2)
-        scale = radius / 16
-        (w, h), _ = cv2.getTextSize(str(number), cv2.FONT_HERSHEY_SIMPLEX, scale, 2)
-        cv2.putText(image, str(number), (u - w // 2, v + h // 2), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 2)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), image):
-        raise OgrgError(f"could not write the picture {path}; check that its folder is writable")
-    return path
+        draw_number(image, u, v, number)
+    return save_picture(image, path)

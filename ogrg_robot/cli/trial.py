@@ -249,8 +249,9 @@ def ignored_words(instruction: str) -> tuple[str, ...]:
 def numbered_picture(frame: RGBDFrame, candidates: Sequence[SceneObject], path: Path) -> Path:
     """``frame`` saved as a PNG at ``path`` with each candidate's number (1, 2, ...) drawn on it: at the centre of its
     pixels where the frame has a segmentation (simulation), else where its centre projects."""
-    import cv2
     import numpy as np
+
+    from ogrg_robot.pictures import draw_number, save_picture
 
     image = np.ascontiguousarray(frame.rgb[:, :, ::-1])  # OpenCV draws and writes BGR
     T_camera_base = np.linalg.inv(frame.T_base_camera)
@@ -263,16 +264,8 @@ def numbered_picture(frame: RGBDFrame, candidates: Sequence[SceneObject], path: 
         else:
             p = T_camera_base @ np.array([*o.position, 1.0])
             u, v = int(round(k.fx * p[0] / p[2] + k.cx)), int(round(k.fy * p[1] / p[2] + k.cy))
-        radius = max(9, frame.rgb.shape[0] // 40)
-        cv2.circle(image, (u, v), radius, (255, 255, 255), -1)
-        cv2.circle(image, (u, v), radius, (0, 0, 0), 2)
-        scale = radius / 16
-        (w, h), _ = cv2.getTextSize(str(number), cv2.FONT_HERSHEY_SIMPLEX, scale, 2)
-        cv2.putText(image, str(number), (u - w // 2, v + h // 2), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 2)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), image):
-        raise OgrgError(f"could not write the picture {path}; check that its folder is writable")
-    return path
+        draw_number(image, u, v, number)
+    return save_picture(image, path)
 
 
 def clarified(instruction: str, rig: Rig, ask: bool, picture_dir: Path | None = None) -> str:
