@@ -1,7 +1,8 @@
 """The phrasing set (#19): written as people talk, never by the generator, each target clear under the
-reference definitions; `ogrg eval --protocol phrasings` reports grounded and grasped per family. This is the
-development set (the spoken-language step was tuned on it); tests/test_phrasings_test_set.py checks the held-out
-test set, phrasings-test.json."""
+reference definitions; `ogrg eval --protocol phrasings` reports grounded and grasped per family. The checks
+of every set are here: the development sets (phrasings.json, -dev2, -dev3: the parser and the spoken step were
+tuned on them) and the held-out test set (phrasings-test.json; tests/test_phrasings_test_set.py holds what is
+particular to it)."""
 
 from __future__ import annotations
 
@@ -26,12 +27,23 @@ FAMILIES = {"between", "casual", "contraction", "filler", "generic", "ordinal", 
             "synonym", "word_order"}
 
 
-def test_the_set_is_big_enough_and_every_target_is_one_clear_object():
-    cases = evaluate.phrasing_cases()
-    assert len(cases) >= 200 and len({c.scene for c in cases}) >= 50
-    assert {c.family for c in cases} == FAMILIES
-    assert all(sum(c.family == f for c in cases) >= 4 for f in FAMILIES)
-    for scene in DATA["scenes"]:
+SETS = {  # each phrasing set: its file, and the least instructions and scenes it must hold
+    "development": (evaluate.PHRASINGS, 200, 50),
+    "test": (evaluate.PHRASINGS.with_name("phrasings-test.json"), 200, 50),
+    "dev2": (evaluate.PHRASINGS.with_name("phrasings-dev2.json"), 150, 35),
+    "dev3": (evaluate.PHRASINGS.with_name("phrasings-dev3.json"), 150, 35),
+}
+
+
+@pytest.mark.parametrize("name", SETS)
+def test_the_set_is_big_enough_and_every_target_is_one_clear_object(name):
+    path, least_instructions, least_scenes = SETS[name]
+    cases = evaluate.phrasing_cases(path)
+    assert len(cases) >= least_instructions and len({c.scene for c in cases}) >= least_scenes
+    if name in ("development", "test"):  # the reported families (the development sets add their own)
+        assert {c.family for c in cases} == FAMILIES
+        assert all(sum(c.family == f for c in cases) >= 4 for f in FAMILIES)
+    for scene in json.loads(path.read_text())["scenes"]:
         placed = [reference.Placed(o["name"], o["x"], o["y"]) for o in scene["objects"]]
         for o in scene["objects"]:
             catalog.get(o["name"])  # a catalog object
@@ -39,7 +51,7 @@ def test_the_set_is_big_enough_and_every_target_is_one_clear_object():
             t = ins["target"]
             i = reference.target_index(placed, t["name"], t.get("side"), t.get("rank"), t.get("sector"), t.get("of"))
             assert placed[i].name == t["name"]
-    texts = [(c.scene, c.text) for c in cases]
+    texts = [(c.scene, _norm(c.text)) for c in cases]
     assert len(set(texts)) == len(texts), "an instruction repeats on its scene"
 
 
@@ -47,8 +59,9 @@ def _norm(text: str) -> str:
     return " ".join(re.findall(r"[a-z']+", text.lower()))
 
 
-def test_no_instruction_is_one_the_generator_writes_for_its_scene():
-    for scene in DATA["scenes"]:
+@pytest.mark.parametrize("name", ["development", "test"])  # the reported sets; dev2 and dev3 also hold plain ones
+def test_no_instruction_is_one_the_generator_writes_for_its_scene(name):
+    for scene in json.loads(SETS[name][0].read_text())["scenes"]:
         objects = scenes.spec_objects(evaluate.phrasing_spec(scene))
         generated = set()
         for draw in range(30):
