@@ -68,14 +68,10 @@ class CalibrationMotion:
         """Raise OgrgError naming what the path would do wrong, before anything moves."""
         kin, ws = self.kinematics, self.workspace
         poses = kin.tool_poses(trajectory.q)
-        lo, hi = np.asarray(ws.lo, dtype=float), np.asarray(ws.hi, dtype=float)
-        outside = (poses[:, :3, 3] < lo) | (poses[:, :3, 3] > hi)
-        if outside.any():
-            i, axis = np.argwhere(outside)[0]
-            name = "xyz"[axis]
-            raise OgrgError(f"{label}: the tool would leave the workspace box at {name}={poses[i, axis, 3]:.3f} m "
-                            f"(box {name} in [{lo[axis]:.2f}, {hi[axis]:.2f}]); start the calibration nearer the "
-                            "workspace centre, or correct [safety] in the rig file")
+        where = ws.first_outside(poses[:, :3, 3])
+        if where is not None:
+            raise OgrgError(f"{label}: the tool would leave the workspace box at {where}; start the calibration "
+                            "nearer the workspace centre, or correct [safety] in the rig file")
         floor = ws.table_z + PATH_TABLE_CLEARANCE
         if kin.fingertip_points_many(poses)[..., 2].min() < floor:
             raise OgrgError(f"{label}: the path would bring the fingertips within {PATH_TABLE_CLEARANCE * 100:.1f} cm "

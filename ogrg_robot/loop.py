@@ -320,18 +320,14 @@ def _executed_path_check(plan: PickPlan, services: Services,
     checker = kin.collision_checker(ws.table_z, rig.config.obstacles, ws.clearance)
     held = plan.held
     moves = {id(step.trajectory): step.label for step in plan.steps if isinstance(step, Move)}
-    lo, hi = np.asarray(ws.lo), np.asarray(ws.hi)
 
     def check(q: np.ndarray, trajectory: JointTrajectory) -> str | None:
         label = moves.get(id(trajectory))
         if label is None:  # a lift planned again from a contact stop: on the checked lift's line (PickPlan.rejoin)
             return None
-        p = kin.tool_poses(q)[:, :3, 3]
-        outside = (p < lo) | (p > hi)
-        if outside.any():
-            i, axis = np.argwhere(outside)[0]
-            return (f"the tool point would leave the workspace box at {'xyz'[axis]}={p[i, axis]:.3f} "
-                    f"(box [{lo[axis]:.2f}, {hi[axis]:.2f}])")
+        where = ws.first_outside(kin.tool_poses(q)[:, :3, 3])
+        if where is not None:
+            return f"the tool point would leave the workspace box at {where}"
         contact = checker.first_contact_path(q, held if label in ("lift", "handover") else None)
         if contact is None:
             return None

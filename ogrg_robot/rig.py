@@ -50,6 +50,18 @@ class Workspace:
         p = np.asarray(p_base, dtype=float)
         return bool(np.all(p >= np.asarray(self.lo)) and np.all(p <= np.asarray(self.hi)))
 
+    def first_outside(self, points: np.ndarray) -> str | None:
+        """Where the first of ``points`` (N, 3, base frame) is outside the box, e.g. "x=0.912 (box x in [0.25,
+        0.80])"; None when all are inside. The planner, the executed-path check and calibration say it alike."""
+        lo, hi = np.asarray(self.lo, dtype=float), np.asarray(self.hi, dtype=float)
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        outside = (p < lo) | (p > hi)
+        if not outside.any():
+            return None
+        i, axis = np.argwhere(outside)[0]
+        name = "xyz"[axis]
+        return f"{name}={p[i, axis]:.3f} (box {name} in [{lo[axis]:.2f}, {hi[axis]:.2f}])"
+
 
 @dataclass(frozen=True)
 class Contact:

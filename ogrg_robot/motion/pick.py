@@ -213,15 +213,9 @@ class _PickPlanner:
 
     def _check_points(self, p_tool: np.ndarray, p_tips: np.ndarray, what: str, verb: str = "leaves") -> None:
         """p_tool (N, 3) tool points; p_tips (N, 2, 3) fingertips. Raises _Infeasible at the first bad one."""
-        lo, hi = np.asarray(self.ws.lo), np.asarray(self.ws.hi)
-        outside = (p_tool < lo) | (p_tool > hi)
-        if outside.any():
-            i, axis = np.argwhere(outside)[0]
-            name = "xyz"[axis]
-            raise _Infeasible(
-                f"{what} {verb} the workspace box at {name}={p_tool[i, axis]:.3f} "
-                f"(box {name} in [{lo[axis]:.2f}, {hi[axis]:.2f}])"
-            )
+        where = self.ws.first_outside(p_tool)
+        if where is not None:
+            raise _Infeasible(f"{what} {verb} the workspace box at {where}")
         floor = self.ws.table_z + self.ws.floor_margin
         tip_z = p_tips[..., 2].min(axis=-1)
         if np.any(tip_z < floor):
