@@ -13,6 +13,10 @@ shifted benchmark 30-38). Steps, each skipped when its output exists (rerun to r
   4. A table with Wilson intervals (scipy) and a plot of success against N.
 
     python benchmarks/adapt_from_trials.py [--trials 200] [--levels 0 50 100 200] [--cases 300] [--out runs/adapt]
+        [--mix-sim DIR ...] [--rga-steps 300] [--mgn-steps 600 | --mgn-passes P] [--mgn-lr 2.5e-4]
+
+A run's defaults are the first recipe's (docs/results.md); another recipe wants its own --out (the trials can be
+shared: copy OUT/trials).
 
 About an hour on two cores (trials ~5 min, each level's fine-tune ~5 min and its two evaluations ~5 min).
 """
@@ -111,17 +115,22 @@ def main() -> None:
     parser.add_argument("--levels", type=int, nargs="+", default=[0, 50, 100, 200])
     parser.add_argument("--cases", type=int, default=300)
     parser.add_argument("--out", type=Path, default=ROOT / "runs/adapt")
-    parser.add_argument("--mix-sim", type=Path, default=ROOT / "runs/data/train-rand-21",
-                        help="simulated scenes mixed into the fine-tunes (collected with `ogrg collect`)")
+    parser.add_argument("--mix-sim", type=Path, nargs="+", default=[ROOT / "runs/data/train-rand-21"],
+                        help="folders of simulated scenes mixed into the fine-tunes (collected with `ogrg collect`)")
     parser.add_argument("--rga-steps", type=int, default=300)
     parser.add_argument("--mgn-steps", type=int, default=600)
+    parser.add_argument("--mgn-passes", type=float, default=None,
+                        help="size the MGN's fine-tune by passes over the trials instead (steps = passes x N x 2 / 32)")
+    parser.add_argument("--mgn-lr", type=float, default=2.5e-4)
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
     if max(args.levels) > args.trials:
         sys.exit(f"--levels go up to {max(args.levels)} but --trials is {args.trials}")
-    if not (args.mix_sim / "manifest.json").exists() and not any(args.mix_sim.glob("scene_*.npz")):
-        sys.exit(f"no simulated scenes in {args.mix_sim}: collect some with `ogrg collect --out {args.mix_sim}`")
+    for folder in args.mix_sim:
+        if not (folder / "manifest.json").exists() and not any(folder.glob("scene_*.npz")):
+            sys.exit(f"no simulated scenes in {folder}: collect some with `ogrg collect --out {folder}`")
+    mix = [arg for folder in args.mix_sim for arg in ("--mix-sim", folder)]
     out: Path = args.out
     data_dir = out / "trials"
     out.mkdir(parents=True, exist_ok=True)
@@ -144,16 +153,17 @@ def main() -> None:
                 export_trials(rows[:n], export)
             rga, mgn = level / "rga.safetensors", level / "mgn.safetensors"
             if not rga.exists():
-                run([*OGRG, "train", "--task", "rga", "--data", export, "--mix-sim", args.mix_sim, "--mix-ratio", "0.5",
+                run([*OGRG, "train", "--task", "rga", "--data", export, *mix, "--mix-ratio", "0.5",
                      "--init", WEIGHTS / "ogrg-tiny-rga.safetensors", "--freeze-text", "--image-size", "160",
                      "--steps", args.rga_steps, "--batch-size", "8", "--lr", "1e-4", "--threads", "2",
                      "--out", level / "run-rga"], level / "train-rga.log")
                 run([*OGRG, "model", "export", level / "run-rga", rga, "--mask-threshold", "0.4"],
                     level / "export-rga.log")
             if not mgn.exists():
-                run([*OGRG, "train", "--task", "mgn", "--data", export, "--mix-sim", args.mix_sim, "--mix-ratio", "0.5",
-                     "--init", WEIGHTS / "mgn-tiny.safetensors", "--steps", args.mgn_steps, "--batch-size", "32",
-                     "--lr", "2.5e-4", "--threads", "2", "--out", level / "run-mgn", "--export", mgn],
+                steps = args.mgn_steps if args.mgn_passes is None else max(10, round(args.mgn_passes * n * 2 / 32))
+                run([*OGRG, "train", "--task", "mgn", "--data", export, *mix, "--mix-ratio", "0.5",
+                     "--init", WEIGHTS / "mgn-tiny.safetensors", "--steps", steps, "--batch-size", "32",
+                     "--lr", args.mgn_lr, "--threads", "2", "--out", level / "run-mgn", "--export", mgn],
                     level / "train-mgn.log")
         for setting, rig in (("tilted-55", RIG), ("clean", "sim")):
             report = level / f"eval-{setting}.json"
