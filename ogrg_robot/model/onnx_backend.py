@@ -84,7 +84,11 @@ def exported(module: nn.Module, args: tuple[torch.Tensor, ...], names: list[str]
     """``module`` exported to ``path`` (written once, atomically; an existing file is reused)."""
     if path.is_file():
         return path
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OgrgError(f"cannot write the ONNX cache {path.parent} ({exc.strerror}): set OGRG_ONNX_CACHE to a "
+                        "writable folder, or use the torch backend") from exc
     partial = path.with_suffix(f".{os.getpid()}.part")
     with warnings.catch_warnings(), redirect_stdout(io.StringIO()), torch.no_grad():
         warnings.simplefilter("ignore")  # the exporter's notices about its own internals
