@@ -188,3 +188,93 @@ def test_dev3_parses_to_its_intended_objects_and_never_silently_to_another():
             wrong.append(case.text)
     assert right / len(cases) >= 0.95, f"{right}/{len(cases)}"
     assert not wrong
+
+
+# --- the relation said first, then "there is" / "is" and the object (#19, round 3) ---------------------------
+
+# A tennis ball, a banana and a sponge, each with two of the same object on opposite sides of it.
+FRONTED = objs(("tennis_ball", 0.55, 0.0), ("soup_can", 0.55, -0.12), ("soup_can", 0.55, 0.12),
+               ("banana", 0.40, 0.0), ("soap_bar", 0.40, 0.12), ("soap_bar", 0.40, -0.12),
+               ("sponge", 0.70, 0.20), ("red_cup", 0.60, 0.20), ("red_cup", 0.80, 0.20))
+
+
+@pytest.mark.parametrize("text, plain, expected", [
+    ("to the right of the tennis ball there's a soup can, pass me that", "the soup can right of the tennis ball", 11),
+    ("left of the tennis ball is a soup can", "the soup can left of the tennis ball", 12),
+    ("left of the banana is a bar of soap; that one please", "the soap bar left of the banana", 14),
+    ("right of the banana there is the soap, get that one", "the soap bar right of the banana", 15),
+    ("below the sponge there is a red cup - grab it", "the red cup below the sponge", 17),
+    ("behind the sponge there's a cup, that's the one i want", "the cup behind the sponge", 18),
+])
+def test_a_relation_said_first_then_there_is_names_the_object_after_is(text, plain, expected):
+    query = language.parse(text)
+    assert (query.noun, query.where) == (language.parse(plain).noun, language.parse(plain).where)
+    assert language.resolve(text, FRONTED) == expected
+
+
+def test_there_is_after_a_fronted_relation_to_the_robot_or_between_two_objects():
+    assert language.parse("closest to me there's a soup can").where == FromRobot(nearest=True)
+    assert language.resolve("closest to me there's a soup can", objs(("soup_can", 0.7, 0.0),
+                                                                     ("soup_can", 0.4, 0.0))) == 11
+    between = objs(("sponge", 0.5, 0.15), ("apple", 0.5, -0.15), ("plum", 0.5, 0.0), ("plum", 0.7, 0.0))
+    assert language.resolve("between the sponge and the apple there's a plum", between) == 12
+
+
+def test_a_clause_about_the_reference_is_not_the_object():
+    # "that is red" says which box; the second "is" introduces the cup.
+    query = language.parse("to the left of the box that is red is the cup")
+    assert query.noun == Noun(category="cup") and query.where.reference == Noun(colour="red", group="box")
+    # After a comma the comma reading stands: the object is the red cup.
+    assert language.parse("to the left of the box, the cup is red").noun == Noun(category="cup", colour="red")
+
+
+@pytest.mark.parametrize("text, message", [
+    ("below the sponge there's a red cup and a soup can", "more than one object"),
+    ("left of the banana is a giraffe", "no object in the catalog matches 'giraffe'"),
+    ("below the sponge there's not the cup", "a negation does not say"),
+    ("below the sponge there's a red cup, next to the banana", "more than one reference"),
+    ("left of the banana is the soap bar on the right", "both a workspace position and a reference object"),
+])
+def test_a_fronted_relation_that_says_more_than_one_object_is_refused(text, message):
+    with pytest.raises(OgrgError, match=message):
+        language.parse(text)
+
+
+# --- a compound direction: "up and to the left of" is the diagonal (#19, round 3) -------------------------
+
+# A marker with a block in each of its eight directions, 10 cm out (diagonals 10 cm each way).
+AROUND = objs(("marker", 0.55, 0.0), ("red_block", 0.65, 0.10), ("red_block", 0.65, -0.10),
+              ("red_block", 0.45, 0.10), ("red_block", 0.45, -0.10), ("red_block", 0.65, 0.0),
+              ("red_block", 0.45, 0.0), ("red_block", 0.55, 0.10), ("red_block", 0.55, -0.10))
+
+
+@pytest.mark.parametrize("text, direction, expected", [
+    ("the block up and to the left of the marker", "upper_left", 11),
+    ("grab the block that's up and left of the marker", "upper_left", 11),
+    ("the block above and to the right of the marker", "upper_right", 12),
+    ("the block down and to the left of the marker", "lower_left", 13),
+    ("the block below and to the right of the marker", "lower_right", 14),
+    ("the block behind and to the right of the marker", "upper_right", 12),
+    ("down and to the right of the marker, the block", "lower_right", 14),
+    ("up and to the left of the marker there's a block, pass me that", "upper_left", 11),
+])
+def test_a_compound_direction_reads_as_the_diagonal_relation(text, direction, expected):
+    query = language.parse(text)
+    assert query.where.direction == direction and query.noun == Noun(category="block")
+    assert language.resolve(text, AROUND) == expected
+
+
+def test_a_compound_direction_reads_as_the_lexicons_own_diagonal():
+    assert language.parse("the cup down and to the right of the blue block") == \
+        language.parse("the cup lower right of the blue block")
+    assert language.parse("the cup up and left of the marker") == language.parse("the cup upper left of the marker")
+
+
+@pytest.mark.parametrize("text", [
+    "the block up and to the left",  # no reference: not read as a workspace corner
+    "the block up and to the upper left of the marker",  # two rows
+    "the block below and the cup to the left of the marker",  # two objects
+])
+def test_a_compound_direction_that_is_not_one_relation_is_refused(text):
+    with pytest.raises(OgrgError):
+        language.parse(text)

@@ -203,7 +203,36 @@ def _lex(tokens: list[str]) -> list[_Span]:
                 side = spans[k].value
                 s.kind, s.value = "filler", s.words
                 spans[k].kind, spans[k].value = "extreme", side
-    return spans
+    return _compound_directions(spans)
+
+
+def _compound_row(s: _Span) -> str | None:
+    """The row a word says before "and" in a compound direction: "up", "down", or a relation ("above", "under",
+    "behind") by its direction; None for any other word."""
+    if s.kind == "rel":
+        return words.COMPOUND_ROWS.get(s.value)
+    return words.COMPOUND_ROWS.get(s.words) if s.kind in ("filler", "unknown") else None
+
+
+def _compound_directions(spans: list[_Span]) -> list[_Span]:
+    """"up and to the left of the marker", "below and right of the block": one row span before the side, so that
+    the relation reads as the diagonal one ("upper left of"). Only before a side and "of": "the cup up and to the
+    left" (no reference) keeps its "and", and is refused as before."""
+    out: list[_Span] = []
+    i = 0
+    while i < len(spans):
+        row = _compound_row(spans[i])
+        if row is not None and i + 1 < len(spans) and spans[i + 1].kind == "and":
+            k = i + 2
+            while k < len(spans) and spans[k].kind == "filler" and spans[k].words in words.COMPOUND_LINKS:
+                k += 1
+            if k + 1 < len(spans) and spans[k].kind == "col" and spans[k + 1].kind == "of":
+                out.append(_Span("row", row, " ".join(s.words for s in spans[i:k])))
+                i = k
+                continue
+        out.append(spans[i])
+        i += 1
+    return out
 
 
 def _emphasised(spans: list[_Span], k: int) -> bool:
@@ -531,13 +560,43 @@ def _split_relation(spans: list[_Span]) -> tuple[list[_Span], str | None, list[_
                 return spans[:start] + rest[:j], direction.removeprefix("robot_"), rest[j + 1:]
         return spans[:start] + rest, direction, []
     if direction == "between":
-        return spans[:start], direction, spans[start + 1:]
+        before, after = spans[:start], spans[start + 1:]
+        said = _there_is(after) if not any(s.kind in NOUN_KINDS for s in before) else None
+        if said is not None:  # "between the sponge and the apple there's a cup"
+            return before + after[said + 1:], direction, after[:said]
+        return before, direction, after
     before, after = spans[:start], spans[end:]
+    said = _there_is(after) if not any(s.kind in NOUN_KINDS for s in before) else None
+    if said is not None:  # The relation said first, then the object: "below the sponge there's a red cup".
+        return before + after[said + 1:], direction, after[:said]
     commas = [j for j, s in enumerate(after) if s.words == ","]
     if commas and not any(s.kind in NOUN_KINDS for s in before):
         # The relation said first: "to the left of the gelatin box, the cup".
         return before + after[commas[0] + 1:], direction, after[:commas[0]]
     return before, direction, after
+
+
+def _names_reference(spans: list[_Span]) -> bool:
+    """``spans`` name something to relate to: an object, the robot, or the speaker ("closest to me")."""
+    return any(s.kind in (*NOUN_KINDS, "robot") or s.words in words.SPEAKER_WORDS for s in spans)
+
+
+def _there_is(after: list[_Span]) -> int | None:
+    """In a relation said first, the "is" that introduces the object ("below the sponge there's a red cup",
+    "left of the banana is a bar of soap"): its index in ``after`` (the words after the relation), or None. It
+    follows "there" or the reference's noun ("the box that is red" is a clause about the box, not this "is"),
+    comes before any comma ("to the left of the box, the cup that's red" is read at its comma), and has a
+    reference before it and more than filler after it; else None, and the words are read as before."""
+    for j, s in enumerate(after):
+        if s.words == ",":
+            return None
+        if s.words != words.IS or j == 0:
+            continue
+        prev = after[j - 1]
+        if prev.words == words.THERE or _names_reference([prev]):
+            said = any(x.kind != "filler" for x in after[j + 1:])  # the object (or a word refused as its noun)
+            return j if _names_reference(after[:j]) and said else None
+    return None
 
 
 def _one_object(spans: list[_Span]) -> None:

@@ -52,6 +52,13 @@ PRONOUN_PHRASES = (("them", "all"),)  # "the shortest of them all": "all" counts
 OUTERMOST_WORDS = ("way", "more")
 # "down at the far end", "down there": "down" before a place or a preposition says nothing of its own.
 DOWN_BEFORE = ("at", "on", "in", "by", "near", "there", "here", "over")
+# A compound direction: "up and to the left of the marker", "below and right of the block" is the diagonal
+# relation ("upper left of"). "up" / "down" here; "above", "below", "behind", ... by their relation's direction.
+COMPOUND_ROWS = {"up": "top", "down": "bottom", "above": "top", "below": "bottom"}
+COMPOUND_LINKS = ("to", "the")  # may stand between "and" and the side: "up and to the left of"
+# The relation said first, then "there is" / "is" and the object: "below the sponge there's a red cup, grab it".
+THERE = "there"
+IS = "is"
 # A place said as the workspace's end: "at the far end" is the back, "the near end" the front.
 END_PHRASES = {("far", "end"): "back", ("back", "end"): "back", ("near", "end"): "front", ("front", "end"): "front"}
 
