@@ -74,4 +74,4 @@ def test_every_inference_field_is_an_option():
     import dataclasses
 
     assert {f.name for f in dataclasses.fields(InferenceConfig)} == {
-        "views", "relations", "one_region", "region_rule", "mask_threshold", "mgn_pick", "input_view"}
+        "views", "relations", "one_region", "region_rule", "mask_threshold", "mgn_pick", "input_view", "backend"}
