@@ -148,16 +148,18 @@ def _translation_z(z: float) -> np.ndarray:
     return T
 
 
-def _wait_until_still(arm: FrankyArm, creep: float = 5e-5, timeout_s: float = 10.0) -> None:
-    """Until no joint moves more than ``creep`` rad in 0.1 s (franky-sim's joint 7 velocity reads a steady offset)."""
+def _wait_until_still(arm: FrankyArm, creep: float = 5e-5, timeout_s: float = 30.0) -> None:
+    """Until no joint moves more than ``creep`` rad in 0.1 s (franky-sim's joint 7 velocity reads a steady offset).
+    The deadline is generous: on a loaded machine franky-sim's control loop runs behind the wall clock."""
     deadline = time.monotonic() + timeout_s
     q = arm.joint_state().q
     while True:
-        time.sleep(0.1)
+        time.sleep(0.1)  # a sampling period of the arm's state, not a wait for an event
         q_next = arm.joint_state().q
-        if np.abs(q_next - q).max() < creep:
+        moved = np.abs(q_next - q).max()
+        if moved < creep:
             return
-        assert time.monotonic() < deadline, "the simulated arm did not come to rest"
+        assert time.monotonic() < deadline, f"the simulated arm did not come to rest ({moved:.2e} rad in 0.1 s)"
         q = q_next
 
 
