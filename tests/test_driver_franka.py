@@ -154,7 +154,7 @@ def _wait_until_still(arm: FrankyArm, creep: float = 5e-5, timeout_s: float = 30
     deadline = time.monotonic() + timeout_s
     q = arm.joint_state().q
     while True:
-        time.sleep(0.1)  # a sampling period of the arm's state, not a wait for an event
+        time.sleep(0.1)
         q_next = arm.joint_state().q
         moved = np.abs(q_next - q).max()
         if moved < creep:
