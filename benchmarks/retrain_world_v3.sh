@@ -12,17 +12,23 @@ cd "$(dirname "$0")/.."
 OGRG=${OGRG:-.venv/bin/ogrg}
 export HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1 OMP_WAIT_POLICY=PASSIVE
 STEPS=${STEPS:-3000}
+WORLD_SCENES=${WORLD_SCENES:-3000}  # a smaller run for one session: WORLD_SCENES=1500 RAND_SCENES=0 STEPS=2000
+RAND_SCENES=${RAND_SCENES:-2000}    # 0 leaves out the randomized primitive scenes
 W=ogrg_robot/weights
 
-$OGRG collect --out runs/data/train-world-v3 --scenes 3000 --seed 22 --grasps-per-scene 3 --protocol-share 0.5 \
+$OGRG collect --out runs/data/train-world-v3 --scenes "$WORLD_SCENES" --seed 22 --grasps-per-scene 3 --protocol-share 0.5 \
   --instructions-per-kind 2 --domain training --objects all --paraphrases --workers 2
-$OGRG collect --out runs/data/train-rand-21 --scenes 2000 --seed 21 --grasps-per-scene 3 --protocol-share 0.5 \
-  --instructions-per-kind 2 --domain training --workers 2
+rand=()
+if [ "$RAND_SCENES" -gt 0 ]; then
+  $OGRG collect --out runs/data/train-rand-21 --scenes "$RAND_SCENES" --seed 21 --grasps-per-scene 3 \
+    --protocol-share 0.5 --instructions-per-kind 2 --domain training --workers 2
+  rand=(--data runs/data/train-rand-21)
+fi
 $OGRG collect --out runs/data/train-grasps-v2 --scenes 700 --seed 3 --grasps-per-scene 4 --protocol-share 0.5 --workers 2
 
 mkdir -p runs/export runs/val
 resume=$([ -f runs/train/v3-rga/checkpoint/trainer_state.json ] && echo --resume || true)
-$OGRG train --task rga --data runs/data/train-world-v3 --data runs/data/train-rand-21 --data runs/data/train-grasps-v2 \
+$OGRG train --task rga --data runs/data/train-world-v3 "${rand[@]}" --data runs/data/train-grasps-v2 \
   --preset tiny --out runs/train/v3-rga --init $W/ogrg-tiny-rga.safetensors $resume --steps "$STEPS" \
   --batch-size 8 --lr 2.5e-4 --image-size 160 --threads 2 --freeze-text
 $OGRG model export runs/train/v3-rga runs/export/v3-rga.safetensors --mask-threshold 0.4
