@@ -34,7 +34,10 @@ SETS = {  # each phrasing set: its file, and the least instructions and scenes i
     "dev3": (evaluate.PHRASINGS.with_name("phrasings-dev3.json"), 150, 35),
     "test2": (evaluate.PHRASINGS.with_name("phrasings-test2.json"), 200, 50),  # written blind, after both rounds
     "test3": (evaluate.PHRASINGS.with_name("phrasings-test3.json"), 200, 50),  # written blind, after a0fb2d1
+    "dev4": (evaluate.PHRASINGS.with_name("phrasings-dev4.json"), 200, 50),  # written blind, for round 3 to tune on
+    "test4": (evaluate.PHRASINGS.with_name("phrasings-test4.json"), 200, 50),  # written blind, before round 3
 }
+REPORTED = ("development", "test", "test2", "test3", "dev4", "test4")  # in the 11 families; dev2, dev3 have more
 
 
 @pytest.mark.parametrize("name", SETS)
@@ -42,7 +45,7 @@ def test_the_set_is_big_enough_and_every_target_is_one_clear_object(name):
     path, least_instructions, least_scenes = SETS[name]
     cases = evaluate.phrasing_cases(path)
     assert len(cases) >= least_instructions and len({c.scene for c in cases}) >= least_scenes
-    if name in ("development", "test", "test2", "test3"):  # the reported families (the development sets add their own)
+    if name in REPORTED:  # the reported families (the development sets add their own)
         assert {c.family for c in cases} == FAMILIES
         assert all(sum(c.family == f for c in cases) >= 4 for f in FAMILIES)
     for scene in json.loads(path.read_text())["scenes"]:
@@ -61,7 +64,8 @@ def _norm(text: str) -> str:
     return " ".join(re.findall(r"[a-z']+", text.lower()))
 
 
-@pytest.mark.parametrize("name", ["development", "test", "test2", "test3"])  # the reported sets; dev2 and dev3 also hold plain ones
+# dev2 and dev3 also hold plain, generator-like sentences
+@pytest.mark.parametrize("name", REPORTED)
 def test_no_instruction_is_one_the_generator_writes_for_its_scene(name):
     for scene in json.loads(SETS[name][0].read_text())["scenes"]:
         objects = scenes.spec_objects(evaluate.phrasing_spec(scene))

@@ -40,6 +40,28 @@ def test_a_plan_takes_turns_over_its_instructions_and_refuses_bad_keys():
         parse_plan('name = "x"\n', "p.toml")
 
 
+def test_a_session_runs_its_trials_on_the_backend_it_began_with():
+    from ogrg_robot.cli.session import trial_request
+
+    slot = slots(parse_plan(PLAN, "plan.toml"))[0]
+    options = {"grounder": "auto", "grasp": "auto", "inference": "shipped", "operator": "", "checkpoint": None,
+               "mgn_checkpoint": None}
+    older = {"rig": "sim", "options": options}  # stored before sessions had --backend
+    newer = {"rig": "sim", "options": {**options, "backend": "onnx"}}
+    assert trial_request(older, slot, yes=True, quiet=True, data_dir=None).inference.backend == "torch"
+    request = trial_request(newer, slot, yes=True, quiet=True, data_dir=None)
+    assert request.inference.backend == "onnx" and request.instruction == slot.instruction
+
+
+def test_a_session_with_an_unknown_backend_is_refused_in_one_line_before_it_exists(tmp_path):
+    (tmp_path / "plan.toml").write_text(PLAN)
+    proc = subprocess.run([OGRG, "session", "run", str(tmp_path / "plan.toml"), "--yes", "--backend", "tflite",
+                           "--data-dir", str(tmp_path / "data")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == "error: unknown --backend 'tflite'; choose one of torch, onnx"
+    assert not (tmp_path / "data" / "ledger.sqlite").exists() or not session_rows(tmp_path / "data")
+
+
 def session_rows(data: Path) -> list[sqlite3.Row]:
     with sqlite3.connect(data / "ledger.sqlite") as conn:
         conn.row_factory = sqlite3.Row

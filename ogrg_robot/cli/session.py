@@ -17,6 +17,7 @@ import typer
 
 from ogrg_robot.cli.options import (
     INFERENCE,
+    Backend,
     Checkpoint,
     DataDir,
     GraspName,
@@ -29,6 +30,7 @@ from ogrg_robot.cli.serve import SERVE_PORT, Serve, ServePort, serving
 from ogrg_robot.errors import OgrgError
 
 if TYPE_CHECKING:
+    from ogrg_robot.cli.trial import TrialRequest
     from ogrg_robot.session import Slot
     from trials.sessions import SessionBook, SessionLedger
 
@@ -51,6 +53,7 @@ def run(
     checkpoint: Checkpoint = None,
     mgn_checkpoint: MgnCheckpoint = None,
     inference: Inference = INFERENCE,
+    backend: Backend = None,
     operator: Annotated[str, typer.Option(help="Who runs the session (for the ledger).")] = "",
     quiet: Quiet = False,
     serve: Serve = False,
@@ -63,8 +66,8 @@ def run(
 
     parsed, text = read_plan(plan)
     config = load_config(rig)  # a bad rig file is refused before the session exists
-    inference_config(inference=inference)  # ... and so is an unknown inference setting
-    options = {"grounder": grounder, "grasp": grasp, "inference": inference, "operator": operator,
+    inference_config(inference=inference, backend=backend)  # ... and so is an unknown inference setting or backend
+    options = {"grounder": grounder, "grasp": grasp, "inference": inference, "backend": backend, "operator": operator,
                "checkpoint": None if checkpoint is None else str(checkpoint),
                "mgn_checkpoint": None if mgn_checkpoint is None else str(mgn_checkpoint)}
     book = _book(data_dir)
@@ -226,19 +229,27 @@ def _ask(slot: Slot, total: int) -> str:
 
 def _run_one(ledger: SessionLedger, session: dict, slot: Slot, yes: bool, quiet: bool,
              data_dir: Path | None, serve_url: str | None = None) -> None:
-    from ogrg_robot.cli.trial import TrialRequest, run_trial_command
+    from ogrg_robot.cli.trial import run_trial_command
+
+    ledger.last_trial_id = None
+    run_trial_command(trial_request(session, slot, yes, quiet, data_dir, serve_url), ledger=ledger)
+
+
+def trial_request(session: dict, slot: Slot, yes: bool, quiet: bool, data_dir: Path | None,
+                  serve_url: str | None = None) -> TrialRequest:
+    """The trial of ``slot`` with the options the session began with (sessions stored before --backend existed
+    run on the default backend)."""
+    from ogrg_robot.cli.trial import TrialRequest
 
     options = session["options"]
-    request = TrialRequest(
+    return TrialRequest(
         instruction=slot.instruction, rig=session["rig"], scene=slot.scene, seed=slot.seed, task="rga",
         grounder=options["grounder"], grasp=options["grasp"],
         checkpoint=None if options["checkpoint"] is None else Path(options["checkpoint"]),
         mgn_checkpoint=None if options["mgn_checkpoint"] is None else Path(options["mgn_checkpoint"]),
-        inference=inference_config(inference=options["inference"]), dry_run=False, assume_yes=yes, view=False,
-        operator=options["operator"], grounded=None, grasped=None, data_dir=data_dir, no_input=True, quiet=quiet,
-        serve_url=serve_url)
-    ledger.last_trial_id = None
-    run_trial_command(request, ledger=ledger)
+        inference=inference_config(inference=options["inference"], backend=options.get("backend")), dry_run=False,
+        assume_yes=yes, view=False, operator=options["operator"], grounded=None, grasped=None, data_dir=data_dir,
+        no_input=True, quiet=quiet, serve_url=serve_url)
 
 
 def _progress(book: SessionBook, session_id: str, total: int, seconds_per_trial: float) -> str:
