@@ -91,22 +91,39 @@ class GraspReport:
         return "\n".join(lines)
 
 
-def paper_case(index: int, seed: int) -> Case:
-    """Case ``index`` of the paper protocol: a pure function of (seed, index)."""
+UNSEEN_BACKGROUNDS = ("seeds", "families")  # `ogrg eval --unseen-backgrounds`: see paper_case
+
+
+def paper_case(index: int, seed: int, unseen_backgrounds: str = "seeds") -> Case:
+    """Case ``index`` of the paper protocol: a pure function of (seed, index, unseen_backgrounds).
+
+    ``unseen_backgrounds``: where the unseen cells' tables come from: "seeds" (HELDOUT_BACKGROUNDS, other seeds of
+    the training families) or "families" (HELDOUT_FAMILY_BACKGROUNDS, families training never draws). Only the
+    table differs between the two: the objects, their layout and the instruction are the same.
+    """
     from ogrg_robot.sim import scenes
     from ogrg_robot.sim.catalog import CATALOG
-    from ogrg_robot.sim.textures import HELDOUT_BACKGROUNDS, TRAIN_BACKGROUNDS
+    from ogrg_robot.sim.textures import HELDOUT_BACKGROUNDS, HELDOUT_FAMILY_BACKGROUNDS, TRAIN_BACKGROUNDS
 
+    check_unseen_backgrounds(unseen_backgrounds)
     background_set, n_objects, kind = PAPER_SETTINGS[index % len(PAPER_SETTINGS)]
     rng = np.random.default_rng([seed, index])
     pool = TRAIN_BACKGROUNDS if background_set == "seen" else HELDOUT_BACKGROUNDS
     name = CATALOG[(index // len(PAPER_SETTINGS)) % len(CATALOG)].name
-    spec = scenes.grasp_eval_scene(rng, name, n_objects, int(rng.choice(list(pool))))
+    background = int(rng.choice(list(pool)))  # drawn either way, so that the layout drawn after it stays the same
+    if background_set == "unseen" and unseen_backgrounds == "families":
+        background = int(np.random.default_rng([seed, index, 2]).choice(list(HELDOUT_FAMILY_BACKGROUNDS)))
+    spec = scenes.grasp_eval_scene(rng, name, n_objects, background)
     return Case(index, f"{background_set}/{n_objects}-obj/{kind}", spec, kind)
 
 
-def paper_cases(cases: int, seed: int) -> list[Case]:
-    return [paper_case(index, seed) for index in range(cases)]
+def check_unseen_backgrounds(unseen_backgrounds: str) -> None:
+    if unseen_backgrounds not in UNSEEN_BACKGROUNDS:
+        raise OgrgError(f"--unseen-backgrounds '{unseen_backgrounds}': choose {' or '.join(UNSEEN_BACKGROUNDS)}")
+
+
+def paper_cases(cases: int, seed: int, unseen_backgrounds: str = "seeds") -> list[Case]:
+    return [paper_case(index, seed, unseen_backgrounds) for index in range(cases)]
 
 
 def mixed_cases(cases: int, seed: int) -> list[Case]:
@@ -124,13 +141,15 @@ def mixed_cases(cases: int, seed: int) -> list[Case]:
 
 def eval_grasp(make_services: MakeServices, protocol: str = "paper", cases: int = 1600, seed: int = 0,
                progress: bool = True, workers: int = 1, rig_config: RigConfig | None = None,
-               domain: str = "clean", factors: Factors | None = None) -> GraspReport:
+               domain: str = "clean", factors: Factors | None = None,
+               unseen_backgrounds: str = "seeds") -> GraspReport:
     """Run every case once on a simulated rig; ``make_services(rig)`` builds the loop's services.
 
     ``rig_config``: a simulated rig's file (its camera, for instance); default the built-in simulated rig.
     ``domain``: "clean" (the rig's camera) or a set of ``sim.randomize.RANGES`` ("shifted": each case's
     camera pose, lens, light and noise drawn beyond the training ranges, seeded by the case); ``factors``:
-    which of them vary (the others keep the training camera's, at a D435's 640x480).
+    which of them vary (the others keep the training camera's, at a D435's 640x480). ``unseen_backgrounds``: the
+    paper protocol's unseen tables, "seeds" or "families" (see ``paper_case``).
 
     ``workers`` > 1 runs the cases in that many processes, one rig each (``make_services`` must then
     pickle, e.g. a functools.partial of a module-level function). They run the same cases; with a network
@@ -147,7 +166,11 @@ def eval_grasp(make_services: MakeServices, protocol: str = "paper", cases: int 
 
         if domain not in RANGES:
             raise OgrgError(f"unknown --domain '{domain}'; choose clean, {', '.join(RANGES)}")
-    all_cases = paper_cases(cases, seed) if protocol == "paper" else mixed_cases(cases, seed)
+    check_unseen_backgrounds(unseen_backgrounds)
+    if unseen_backgrounds != "seeds" and protocol != "paper":
+        raise OgrgError(f"--unseen-backgrounds {unseen_backgrounds} is for the paper protocol (the {protocol} "
+                        "protocol has no unseen cells)")
+    all_cases = paper_cases(cases, seed, unseen_backgrounds) if protocol == "paper" else mixed_cases(cases, seed)
     bar = tqdm(total=len(all_cases), desc=f"eval {protocol}", unit="case", disable=not progress)
     by_index: dict[int, CaseResult] = {}
     if workers == 1 or len(all_cases) <= 10:

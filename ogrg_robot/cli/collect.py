@@ -17,7 +17,10 @@ def collect(
     seed: Annotated[int, typer.Option(help="Data set seed; a scene is a pure function of (seed, index).")] = 0,
     grasps_per_scene: Annotated[int, typer.Option(help="Executed grasp attempts per scene (single-pixel "
                                                        "labels).")] = 4,
-    backgrounds: Annotated[str, typer.Option(help="train or heldout background textures.")] = "train",
+    backgrounds: Annotated[str, typer.Option(
+        help="The tables' textures: train (what training draws), heldout (other seeds of the training families) "
+             "or heldout-families (texture families training never draws: test scenes for unseen backgrounds; "
+             "ogrg_robot/sim/textures.py).")] = "train",
     workers: Annotated[int, typer.Option(help="Worker processes.")] = 1,
     shard: Annotated[str, typer.Option(help="i/n: collect only scenes with index % n == i.")] = "0/1",
     instructions_per_kind: Annotated[int, typer.Option(
@@ -47,8 +50,7 @@ def collect(
 
     if domain not in ("clean", "training", "shifted"):
         raise OgrgError(f"--domain takes clean, training or shifted, got '{domain}'")
-    if backgrounds not in ("train", "heldout"):
-        raise OgrgError(f"--backgrounds takes train or heldout, got '{backgrounds}'")
+    check_backgrounds(backgrounds, objects)
     for name, share in (("protocol-share", protocol_share), ("repeated-target-share", repeated_target_share)):
         if not 0.0 <= share <= 1.0:
             raise OgrgError(f"--{name} is a fraction from 0 to 1, got {share}")
@@ -60,3 +62,15 @@ def collect(
                            objects=objects, paraphrases=paraphrases)
     written = run_collect(config)
     typer.echo(f"wrote {written} scenes to {out}")
+
+
+def check_backgrounds(backgrounds: str, objects: str) -> None:
+    """--backgrounds names a pool, and a held-out one is not then replaced by the object randomizer's tables."""
+    from ogrg_robot.sim.collect import object_factors
+    from ogrg_robot.sim.textures import BACKGROUND_POOLS
+
+    if backgrounds not in BACKGROUND_POOLS:
+        raise OgrgError(f"--backgrounds takes {', '.join(BACKGROUND_POOLS)}, got '{backgrounds}'")
+    if backgrounds != "train" and "table_texture" in object_factors(objects):
+        raise OgrgError(f"--backgrounds {backgrounds} with --objects {objects}: the table-texture factor puts a "
+                        "training table on every scene; leave table-texture out of --objects")

@@ -58,6 +58,7 @@ class EvalRequest:
     sim: bool = False  # --rig names a real rig's file: run its simulated twin
     domain: str = "clean"  # grasp protocols: clean, or drawn per case from sim.randomize.RANGES
     vary: str = "all"  # with a domain: the factors drawn from it (sim.randomize.Factors.only)
+    unseen_backgrounds: str = "seeds"  # the paper protocol's unseen tables: evaluate.UNSEEN_BACKGROUNDS
 
 
 def default_workers() -> int:
@@ -110,6 +111,12 @@ def evaluate(
         help="With --domain: the factors drawn from it, comma-separated from pose, intrinsics, lighting, "
              "depth_noise, rgb_noise (and blur), clutter; the others keep the training camera's (at 640x480).")
     ] = "all",
+    unseen_backgrounds: Annotated[str, typer.Option(
+        help="--protocol paper: the unseen cells' tables. seeds: other seeds of the six training texture families "
+             "(the figures in docs/results.md); families: texture families training never draws (marble, woven, "
+             "terrazzo, chevron, brushed, smudged; ogrg_robot/sim/textures.py). Same objects and layouts either "
+             "way. For grounding, collect test scenes with `ogrg collect --backgrounds heldout-families`.")
+    ] = "seeds",
 ) -> None:
     """Evaluate on the simulated rig (grasp success per setting, grounding oIoU per kind), or RGS on OCID-VLG."""
     if cases_per_setting is not None:
@@ -121,7 +128,7 @@ def evaluate(
                                    region_rule=region_rule, mask_threshold=mask_threshold, mgn_pick=mgn_pick,
                                    input_view=input_view, backend=backend),
         workers=default_workers() if workers is None else workers, json_out=json_out, rig=rig, sim=sim, domain=domain,
-        vary=vary)
+        vary=vary, unseen_backgrounds=unseen_backgrounds)
     raise typer.Exit(run_eval_command(request))
 
 
@@ -142,6 +149,7 @@ def run_eval_command(request: EvalRequest) -> int:
     """What `ogrg eval` does; returns the exit code."""
     if request.protocol not in PROTOCOLS:
         raise OgrgError(f"unknown protocol '{request.protocol}'; choose one of {', '.join(PROTOCOLS)}")
+    check_unseen_backgrounds(request)
     if request.task == "rgs":
         if request.scenes is None or request.checkpoint is None:
             raise OgrgError("--task rgs needs --scenes OCID_VLG_ROOT and --checkpoint RGS.safetensors")
@@ -153,6 +161,21 @@ def run_eval_command(request: EvalRequest) -> int:
     if request.protocol == "phrasings":
         return _eval_phrasings(request)
     return _eval_grasp(request)
+
+
+def check_unseen_backgrounds(request: EvalRequest) -> None:
+    """--unseen-backgrounds names a known pool, and only the paper protocol takes one other than the default."""
+    from ogrg_robot.evaluate import check_unseen_backgrounds as check_name
+
+    check_name(request.unseen_backgrounds)
+    if request.unseen_backgrounds == "seeds" or (request.protocol == "paper" and request.task != "rgs"):
+        return
+    where = "--task rgs" if request.task == "rgs" else f"--protocol {request.protocol}"
+    hint = ""
+    if request.protocol == "grounding" and request.task != "rgs":  # it scores the scenes it is given
+        hint = ": collect its scenes with `ogrg collect --backgrounds heldout-families` and pass --scenes"
+    raise OgrgError(f"--unseen-backgrounds {request.unseen_backgrounds} is for --protocol paper (its unseen cells); "
+                    f"{where} has none{hint}")
 
 
 def _eval_grounding(request: EvalRequest) -> int:
@@ -200,7 +223,7 @@ def _eval_grasp(request: EvalRequest) -> int:
         config = sim_twin(config, calibrated_pose(config, warn=warn))
     report = ev.eval_grasp(services_factory(request), protocol=request.protocol, cases=request.cases,
                            seed=request.seed, workers=request.workers, rig_config=config, domain=request.domain,
-                           factors=factors)
+                           factors=factors, unseen_backgrounds=request.unseen_backgrounds)
     typer.echo(f"method: {report.method}")
     typer.echo(report.table())
     if request.json_out:

@@ -38,7 +38,7 @@ class CollectConfig:
     max_objects: int = 7
     instructions_per_kind: int = 1
     grasps_per_scene: int = 4
-    backgrounds: str = "train"  # "train" or "heldout": ogrg_robot.sim.textures' split
+    backgrounds: str = "train"  # a pool of ogrg_robot.sim.textures.BACKGROUND_POOLS: train, heldout, heldout-families
     workers: int = 1
     shard: tuple[int, int] = (0, 1)
     grasp_width: float = 0.08  # the fixed opening l* of RGA
@@ -138,7 +138,7 @@ def _write_in_worker(index: int) -> str:
 def sample_spec(cfg: CollectConfig, rng: np.random.Generator) -> SceneSpec:
     """The scene of one collected index: a grasp-protocol scene (``cfg.protocol_share`` of them) or a random one.
 
-    Backgrounds come from ``cfg.backgrounds``' half of the split in ogrg_robot.sim.textures.
+    Backgrounds come from ``cfg.backgrounds``' pool in ogrg_robot.sim.textures (BACKGROUND_POOLS).
     """
     from ogrg_robot.sim import catalog, scenes
 
@@ -158,10 +158,12 @@ def sample_spec(cfg: CollectConfig, rng: np.random.Generator) -> SceneSpec:
 
 
 def _background(cfg: CollectConfig, rng: np.random.Generator) -> int:
-    from ogrg_robot.sim.textures import HELDOUT_BACKGROUNDS, TRAIN_BACKGROUNDS
+    from ogrg_robot.sim.textures import HELDOUT_FAMILY_START, background_pool
 
-    pool = TRAIN_BACKGROUNDS if cfg.backgrounds == "train" else HELDOUT_BACKGROUNDS
-    return int(rng.choice(list(pool)))
+    background = int(rng.choice(list(background_pool(cfg.backgrounds))))
+    # Training scenes never wear a held-out family's table: those are what "unseen" means in the paper protocol.
+    assert cfg.backgrounds != "train" or background < HELDOUT_FAMILY_START, background
+    return background
 
 
 def _segmentation(frame: RGBDFrame) -> np.ndarray:

@@ -218,7 +218,11 @@ def sample_looks(seed: tuple[int, ...], ranges: DomainRanges = TRAINING, factors
     """The object factors for ``seed`` (see the module docstring); nothing is drawn for a factor that is off."""
     table = None
     if factors.table_texture:
+        from ogrg_robot.sim.textures import HELDOUT_FAMILY_START
+
         table = int(np.random.default_rng([*seed, 7100]).integers(*ranges.table_textures))
+        # Never a held-out family's table (textures.HELDOUT_FAMILY_BACKGROUNDS): unseen means unseen.
+        assert table < HELDOUT_FAMILY_START, f"table texture {table} is a held-out family's"
     return ObjectLooks(tuple(int(v) for v in seed), ranges, factors, table)
 
 

@@ -1,9 +1,12 @@
-"""Procedural table-top textures: wood, checker, noise, stripes, tiles and speckle, in muted colours.
+"""Procedural table-top textures in muted colours: six training families and six held-out ones.
 
-Texture ``i`` is a deterministic function of ``i``. Indices in ``TRAIN_BACKGROUNDS`` are for
-data collection and training; ``HELDOUT_BACKGROUNDS`` are never used in training and serve
-the unseen-background evaluation. Colours are kept muted (low saturation, mid brightness)
-so that the catalog's saturated objects stay visible on every background.
+Texture ``i`` is a deterministic function of ``i``. Indices below ``HELDOUT_FAMILY_START`` are drawn by the six
+training families (wood, checker, noise, stripes, tiles, speckle): ``TRAIN_BACKGROUNDS`` are for data collection
+and training, ``HELDOUT_BACKGROUNDS`` are other seeds of the same families that training never uses. Indices from
+``HELDOUT_FAMILY_START`` on are drawn by generators that no training index reaches (marble, woven, terrazzo,
+chevron, brushed, smudged): ``HELDOUT_FAMILY_BACKGROUNDS`` are unseen by family, not only by seed (issue #22).
+Colours are kept muted (low saturation, mid brightness) so that the catalog's saturated objects stay visible on
+every background.
 
 Images are written once as PNG files into a cache folder under the system temp directory
 (pybullet loads textures from files) and reused.
@@ -18,14 +21,30 @@ from pathlib import Path
 
 import numpy as np
 
+from ogrg_robot.errors import OgrgError
+
 # The one background split: collection and training draw from TRAIN_BACKGROUNDS; the unseen-background
 # evaluation uses only HELDOUT_BACKGROUNDS.
 TRAIN_BACKGROUNDS = range(0, 20)
 HELDOUT_BACKGROUNDS = range(20, 30)
+# Unseen by family: indices from here on are drawn by HELDOUT_FAMILIES, which no index below it reaches (the
+# object randomizer's table textures stay within 100..449), so these tables look unlike any training one.
+HELDOUT_FAMILY_START = 1000
+HELDOUT_FAMILY_BACKGROUNDS = range(HELDOUT_FAMILY_START, HELDOUT_FAMILY_START + 12)
+# The background pools by name, as `ogrg collect --backgrounds` takes them.
+BACKGROUND_POOLS = {"train": TRAIN_BACKGROUNDS, "heldout": HELDOUT_BACKGROUNDS,
+                    "heldout-families": HELDOUT_FAMILY_BACKGROUNDS}
 SIZE = 512  # pixels per side; the texture spans the whole table top
-VERSION = 1  # bump when the generators change, so stale cached files are not reused
+# Bump when a generator changes an existing index's image, so stale cached files are not reused (adding the
+# held-out families changed none: their indices are new file names).
+VERSION = 1
 
 FAMILIES = ("wood", "checker", "noise", "stripes", "tiles", "speckle")
+HELDOUT_FAMILIES = ("marble", "woven", "terrazzo", "chevron", "brushed", "smudged")
+# The bounds _muted draws every colour from. The held-out families' pixels are kept within them (texture_image),
+# so that a held-out table differs from a training one in its pattern, not in being brighter or more colourful.
+MUTED_SATURATION_MAX = 0.3
+MUTED_VALUE = (0.35, 0.85)
 
 
 def cache_dir() -> Path:
@@ -35,7 +54,18 @@ def cache_dir() -> Path:
 
 
 def family(index: int) -> str:
-    return FAMILIES[int(index) % len(FAMILIES)]
+    """The generator of texture ``index``: a training family below HELDOUT_FAMILY_START, a held-out one from it."""
+    index = int(index)
+    if index >= HELDOUT_FAMILY_START:
+        return HELDOUT_FAMILIES[(index - HELDOUT_FAMILY_START) % len(HELDOUT_FAMILIES)]
+    return FAMILIES[index % len(FAMILIES)]
+
+
+def background_pool(name: str) -> range:
+    """The background indices of pool ``name`` (BACKGROUND_POOLS); an unknown name is refused."""
+    if name not in BACKGROUND_POOLS:
+        raise OgrgError(f"unknown background pool '{name}'; choose {', '.join(BACKGROUND_POOLS)}")
+    return BACKGROUND_POOLS[name]
 
 
 def texture_image(index: int, size: int = SIZE) -> np.ndarray:
@@ -47,6 +77,8 @@ def texture_image(index: int, size: int = SIZE) -> np.ndarray:
     base = _muted(rng)
     other = _muted(rng, like=base)
     img = _GENERATORS[kind](rng, size, base, other)
+    if kind in HELDOUT_FAMILIES:  # only these: the training families' images must stay as they were
+        img = _keep_muted(img)
     return np.clip(img * 255.0, 0, 255).astype(np.uint8)
 
 
@@ -163,6 +195,157 @@ def _speckle(rng, size, base, other):
     return _mix(base, other, np.clip(dots * 0.8 + soft, 0, 1))
 
 
+# -- held-out families (HELDOUT_FAMILIES): patterns the training generators never make -----------------------
+#
+# Sized for what the camera sees: the texture spans the whole 1.3 m table, and the camera's view of the workspace
+# takes in about a third of its width, so each pattern repeats several times within that third (at the training
+# families' scale a chevron shows one seam, a stripe; a marble one vein, a plain table).
+
+
+def _hsv(colour: np.ndarray, s: float | None = None, v: float | None = None) -> np.ndarray:
+    """``colour`` with its saturation and/or value replaced."""
+    h0, s0, v0 = colorsys.rgb_to_hsv(*colour)
+    return np.array(colorsys.hsv_to_rgb(h0, s0 if s is None else s, v0 if v is None else v))
+
+
+def _keep_muted(img: np.ndarray) -> np.ndarray:
+    """``img`` with each pixel's value within MUTED_VALUE and its saturation at most MUTED_SATURATION_MAX, hue kept."""
+    img = np.clip(img, 0.0, 1.0)
+    value = img.max(axis=2, keepdims=True)
+    kept_value = np.clip(value, *MUTED_VALUE)
+    img = np.where(value > 1e-6, img * kept_value / np.maximum(value, 1e-6), kept_value)  # black: a dark grey
+    saturation = (kept_value - img.min(axis=2, keepdims=True)) / kept_value
+    fade = np.minimum(1.0, MUTED_SATURATION_MAX / np.maximum(saturation, 1e-6))  # towards the grey of that value
+    return kept_value - (kept_value - img) * fade
+
+
+def _streaks(rng: np.random.Generator, size: int, length: int) -> np.ndarray:
+    """Noise in [0, 1] smeared along x over ``length`` pixels: the marks of a brush or of abrasive."""
+    import cv2
+
+    raw = rng.uniform(0, 1, size=(size, size)).astype(np.float32)
+    smeared = cv2.blur(raw, (length, 1), borderType=cv2.BORDER_REFLECT)
+    lo, hi = float(smeared.min()), float(smeared.max())
+    return (smeared - lo) / max(hi - lo, 1e-6)
+
+
+def _marble(rng, size, base, other):
+    # Pale stone crossed by thin dark veins that wander and fork (turbulence), over a soft cloudiness.
+    h, s, v = colorsys.rgb_to_hsv(*base)
+    stone = _hsv(base, s=min(s, 0.12), v=max(v, 0.7))
+    vein = _hsv(other, s=min(s + 0.05, 0.2), v=max(0.3, float(max(v, 0.7)) - rng.uniform(0.25, 0.35)))
+    x, y = _grid(size)
+    angle = rng.uniform(0, np.pi)
+    u = x * np.cos(angle) + y * np.sin(angle)
+    turbulence = _fractal(rng, size, octaves=5, cells=6)
+    veins = np.zeros((size, size), np.float32)
+    for weight in (1.0, 0.6):  # a main set of veins and a fainter one across it
+        along = u * rng.uniform(5.0, 9.0) + rng.uniform(3.0, 5.0) * turbulence + rng.uniform(0, 1)
+        distance = np.abs(np.sin(np.pi * along))
+        veins = np.maximum(veins, weight * (1.0 - distance) ** rng.uniform(12, 24))  # near 1 only at a vein
+        u = x * np.cos(angle + 1.2) + y * np.sin(angle + 1.2)
+        turbulence = _fractal(rng, size, octaves=5, cells=8)
+    cloud = _fractal(rng, size, octaves=3, cells=6)
+    img = _mix(stone, stone * 0.9, cloud)
+    return img * (1 - veins[..., None]) + vein[None, None, :] * veins[..., None]
+
+
+def _woven(rng, size, base, other):
+    # Fabric seen close up: warp and weft threads passing over and under in a twill (stepped diagonal ribs) or a
+    # basket weave (threads in pairs), each thread rounded (lit along its middle, dark where it meets the next),
+    # uneven along its length and a little different in shade from its neighbours. No plain weave: one over, one
+    # under is a fine checker, which the training families already draw.
+    weft = _hsv(base, v=colorsys.rgb_to_hsv(*base)[2] * rng.uniform(0.8, 0.9))
+    x, y = _grid(size)
+    n = int(rng.integers(24, 48))  # threads per side
+    i, j = np.floor(x * n).astype(int), np.floor(y * n).astype(int)
+    fx, fy = (x * n) % 1.0, (y * n) % 1.0
+    if rng.random() < 0.5:
+        warp_on_top = (i + j) % 4 < 2  # a 2/2 twill
+    else:
+        warp_on_top = (i // 2 + j // 2) % 2 == 0  # a basket weave
+    across = np.where(warp_on_top, fx, fy)  # across the visible thread
+    rounded = 0.78 + 0.22 * np.sin(np.pi * across)
+    slub = rng.uniform(0.93, 1.07, size=n)  # each thread its own shade
+    thread_shade = np.where(warp_on_top, slub[i], slub[j])
+    fibre = 1.0 + 0.05 * (_streaks(rng, size, 24) - 0.5)  # uneven yarn along the warp, the weft across it
+    fibre = np.where(warp_on_top, fibre.T, fibre)
+    img = np.where(warp_on_top[..., None], base[None, None, :], weft[None, None, :])
+    return img * (rounded * thread_shade * fibre)[..., None]
+
+
+def _terrazzo(rng, size, base, other):
+    # Chips of a few stones set in a matrix: Voronoi cells, each kept a little away from its border.
+    from scipy.spatial import cKDTree
+
+    n = int(rng.integers(150, 350))
+    seeds = rng.uniform(0, 1, size=(n, 2))
+    palette = np.array([other] + [_muted(rng, like=base) for _ in range(3)] + [_muted(rng)])
+    chip_colour = palette[rng.integers(len(palette), size=n)] * rng.uniform(0.92, 1.08, size=(n, 1))
+    x, y = _grid(size)
+    pixels = np.stack([x.ravel(), y.ravel()], axis=1)
+    distance, nearest = cKDTree(seeds).query(pixels, k=2)
+    to_border = (distance[:, 1] - distance[:, 0]).reshape(size, size)  # 0 on the border between two chips
+    chip = to_border > rng.uniform(0.004, 0.01)
+    matrix = base * (1.0 + 0.06 * (_value_noise(rng, size, 24) - 0.5))[..., None]
+    return np.where(chip[..., None], chip_colour[nearest[:, 0]].reshape(size, size, 3), matrix)
+
+
+def _chevron(rng, size, base, other):
+    # Parquet in a chevron: columns of planks running at 45 degrees, alternate columns mirrored, dark seams between
+    # planks, each plank its own shade with a fine grain along it.
+    x, y = _grid(size)
+    columns = int(rng.integers(10, 18))
+    plank = rng.uniform(0.015, 0.03)  # along a column, between two seams
+    column = np.floor(x * columns).astype(int)
+    across = (x * columns) % 1.0  # 0..1 across the column
+    s = y + np.where(column % 2 == 0, 1.0, -1.0) * across / columns  # constant along a plank
+    k = np.floor(s / plank).astype(int)
+    shades = rng.uniform(0.9, 1.1, size=(columns, int(np.ceil(2 / plank)) + 2))
+    shade = shades[column, k - k.min()]
+    grain = 0.04 * np.sin(2 * np.pi * (s / plank) * rng.uniform(6, 12) + 3.0 * _value_noise(rng, size, 32))
+    img = base[None, None, :] * (shade + grain)[..., None]
+    seam_width = rng.uniform(0.04, 0.08)
+    seam = ((s / plank) % 1.0 < seam_width) | (np.minimum(across, 1 - across) < seam_width / 4)
+    img[seam] = other * 0.85
+    return img
+
+
+def _brushed(rng, size, base, other):
+    # Brushed metal: a near-grey with fine streaks along one direction and a broad sheen across them.
+    metal = _hsv(base, s=min(colorsys.rgb_to_hsv(*base)[1], 0.1), v=rng.uniform(0.62, 0.8))
+    streaks = _streaks(rng, size, int(rng.integers(60, 160)))
+    x, y = _grid(size)
+    sheen = 0.5 + 0.5 * np.cos(2 * np.pi * (y * rng.uniform(0.5, 1.5) + rng.uniform(0, 1)))
+    shade = 0.88 + 0.12 * streaks + 0.1 * sheen
+    img = metal[None, None, :] * shade[..., None]
+    return np.transpose(img, (1, 0, 2)) if rng.random() < 0.5 else img
+
+
+def _smudged(rng, size, base, other):
+    # A painted board: a broad gradient between two colours, brush strokes along it, and many small dabs of two
+    # other colours, smeared along the strokes and soft at their edges.
+    import cv2
+
+    x, y = _grid(size)
+    angle = rng.uniform(0, 2 * np.pi)
+    u = (x - 0.5) * np.cos(angle) + (y - 0.5) * np.sin(angle)
+    t = np.clip(u / 1.42 + 0.5, 0, 1)
+    img = _mix(base, other, t * t * (3 - 2 * t))
+    strokes = _streaks(rng, size, int(rng.integers(20, 60)))
+    img = img * (0.9 + 0.14 * strokes)[..., None]
+    for colour in (_muted(rng, like=base), _muted(rng, like=other)):
+        dabs = np.zeros((size, size), np.float32)
+        for _ in range(int(rng.integers(150, 300))):
+            centre = (int(rng.integers(size)), int(rng.integers(size)))
+            half_height = int(rng.integers(2, 7))
+            axes = (int(half_height * rng.uniform(1.5, 3.0)), half_height)  # longer along x, as the strokes run
+            cv2.ellipse(dabs, centre, axes, 0.0, 0.0, 360.0, float(rng.uniform(0.6, 0.85)), thickness=-1)
+        alpha = cv2.GaussianBlur(dabs, (0, 0), 1.2)[..., None]
+        img = img * (1 - alpha) + colour[None, None, :] * alpha
+    return img
+
+
 _GENERATORS = {
     "wood": _wood,
     "checker": _checker,
@@ -170,6 +353,12 @@ _GENERATORS = {
     "stripes": _stripes,
     "tiles": _tiles,
     "speckle": _speckle,
+    "marble": _marble,
+    "woven": _woven,
+    "terrazzo": _terrazzo,
+    "chevron": _chevron,
+    "brushed": _brushed,
+    "smudged": _smudged,
 }
 
 
