@@ -17,9 +17,11 @@ from ogrg_robot.language.query import (
     Cell,
     Extreme,
     FromRobot,
+    Middle,
     Noun,
     Ordinal,
     Query,
+    RefPlace,
     Relation,
     Spoken,
     Superlative,
@@ -33,7 +35,7 @@ CATEGORIES = sorted({o.category for o in catalog.CATALOG})
 COLOUR_WORDS = {c: c for c in catalog.COLOURS} | {"grey": "gray"}
 SHAPES = sorted({o.shape for o in catalog.CATALOG})
 SHAPE_WORDS = {s: s for s in SHAPES} | {"cylindrical": "cylinder", "spherical": "sphere", "cubic": "cube",
-                                         "long": "elongated"}
+                                         "long": "elongated", "round": "sphere"}
 NOUN_WORDS = ("object", "one", "thing", "item")
 ROW_WORDS = {"top": "top", "upper": "top", "bottom": "bottom", "lower": "bottom"}
 COL_WORDS = {"left": "left", "right": "right"}
@@ -61,7 +63,7 @@ def _spoken_lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
     lex: dict[tuple[str, ...], tuple[str, str]] = {}
     for w in (*words.MORE_FILLER, *words.IGNORED):
         lex[(w,)] = ("filler", w)
-    for phrase in (*words.MORE_FILLER_PHRASES, *words.POLITE_NEGATIONS):
+    for phrase in (*words.MORE_FILLER_PHRASES, *words.POLITE_NEGATIONS, *words.POLITE_PHRASES):
         lex[phrase] = ("filler", " ".join(phrase))
     for of_phrase, c in words.of_phrases().items():  # "bar of soap"
         lex[of_phrase] = ("category", c)
@@ -77,6 +79,7 @@ def _spoken_lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
     lex[("behind",)] = ("rel", "above")
     for w in words.FAR_WORDS:
         lex[(w,)] = ("rel", "farthest")
+        lex[(w, words.OFF)] = ("rel", "farthest")  # "the box that's further off"
     for outermost in words.OUTERMOST_PHRASES:
         lex[outermost] = ("rel", "farthest")  # only before a side ("all the way on the left"); see _lex
     for w in (*words.NEAR_WORDS, *words.BY_WORDS):
@@ -95,6 +98,11 @@ def _spoken_lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
         lex[(w,)] = ("superlative", sup)
     for w in words.GROUPS:
         lex[(w,)] = ("group", w)
+    for w, n in words.COUNTS.items():
+        lex[(w,)] = ("count", str(n))
+        for other in words.OTHERS:
+            lex[(other, w)] = ("others", str(n))  # "the other two"
+    lex[(words.OTHERS[1],)] = ("others", "")  # "between the others"
     for w, c in words.SYNONYMS.items():
         lex[(w,)] = ("category", c)
     return lex
@@ -138,7 +146,8 @@ def _lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
 LEXICON = _lexicon()
 MAX_PHRASE = max(len(k) for k in LEXICON)
 KNOWN_WORDS = {w for key in LEXICON for w in key}
-IGNORED_KEYS = {(w,) for w in words.IGNORED} | set(words.IGNORED_PHRASES) | set(words.POLITE_NEGATIONS)
+IGNORED_KEYS = ({(w,) for w in words.IGNORED} | set(words.IGNORED_PHRASES) | set(words.POLITE_NEGATIONS)
+                | set(words.POLITE_PHRASES))
 NOUN_KINDS = ("category", "colour", "shape", "group", "noun")
 COLOUR_CATEGORIES = {c for c in CATEGORIES if c in COLOUR_WORDS}  # "orange": a colour, or the fruit
 
@@ -203,7 +212,70 @@ def _lex(tokens: list[str]) -> list[_Span]:
                 side = spans[k].value
                 s.kind, s.value = "filler", s.words
                 spans[k].kind, spans[k].value = "extreme", side
+    _sides_led_and_ended(spans)
+    _interjected_right(spans)
+    _polite_clauses(spans)
     return _compound_directions(spans)
+
+
+_SIDE_KINDS = ("col", "side", "row", "extreme")
+_LEADING = ("the", "to", "at", "on", "in", "over")
+
+
+def _side_after(spans: list[_Span], k: int) -> bool:
+    """A side of the workspace is said at ``k``, after any "the", "to", "at", ..."""
+    while k < len(spans) and spans[k].kind == "filler" and spans[k].words in _LEADING:
+        k += 1
+    return k < len(spans) and spans[k].kind in _SIDE_KINDS
+
+
+def _sides_led_and_ended(spans: list[_Span]) -> None:
+    """"towards the back", "at the right edge", "the left end": words that only lead to a side, or end one, say no
+    direction of their own. Anywhere else they stay unknown (and are refused as spatial words)."""
+    for j, s in enumerate(spans):
+        if s.kind != "unknown":
+            continue
+        led = s.words in words.TOWARD_WORDS and _side_after(spans, j + 1)
+        ended = s.words in words.EDGE_WORDS and j > 0 and spans[j - 1].kind in _SIDE_KINDS
+        if led or ended:
+            s.kind, s.value = "filler", s.words
+
+
+def _interjected_right(spans: list[_Span]) -> None:
+    """"right, just the baseball", "right then, the plum", "the apple right there": "right" as an interjection
+    (first, before a comma or "then") or as stress ("right there"), not a side."""
+    for j, s in enumerate(spans):
+        if s.words != words.EMPHASIS or s.kind != "col":
+            continue
+        nxt = spans[j + 1].words if j + 1 < len(spans) else ""
+        # First, after nothing but words like "um" or "ok" ("on the right, the cup" names a side).
+        first = all(x.kind in ("filler", "unknown") and x.words not in (",", *_LEADING) for x in spans[:j])
+        if first and nxt in (",", words.THEN):
+            s.kind, s.value, s.ignored = "filler", s.words, True
+            if nxt == words.THEN:
+                spans[j + 1].kind, spans[j + 1].value, spans[j + 1].ignored = "filler", nxt, True
+        elif nxt in words.HERE_THERE and (j == 0 or spans[j - 1].words != "the"):
+            s.kind, s.value, s.ignored = "filler", s.words, True
+
+
+_PLACING = ("category", "colour", "shape", "group", "noun", "rel", "between", "col", "row", "side", "extreme",
+            "centre", "ordinal", "superlative", "robot", "count", "others")
+
+
+def _polite_clauses(spans: list[_Span]) -> None:
+    """"please, the red block when you get a moment": a clause from "when you" to the end or a comma, dropped
+    (and listed) where it says nothing that names or places an object."""
+    j = 0
+    while j + 1 < len(spans):
+        if (spans[j].words, spans[j + 1].words) not in words.POLITE_CLAUSE_STARTS:
+            j += 1
+            continue
+        end = next((k for k in range(j, len(spans)) if spans[k].words == ","), len(spans))
+        if not any(x.kind in _PLACING for x in spans[j:end]):
+            for x in spans[j:end]:
+                if x.kind == "unknown" or x is spans[j]:
+                    x.kind, x.value, x.ignored = "filler", x.words, True
+        j = end
 
 
 def _compound_row(s: _Span) -> str | None:
@@ -442,7 +514,22 @@ def _ranked(spans: list[_Span]) -> Ordinal | Superlative | Extreme | None:
     return Ordinal(sides[0], int(ordinals[0].value))
 
 
+def _corner(spans: list[_Span]) -> Cell | None:
+    """"at the back on the left", "way in the back corner on the left", "right side, far corner": a front or back
+    and a left or right said together (as sides or outermost ones), and nothing else: the corner's cell."""
+    placed = [s for s in spans if s.kind in ("extreme", "row", "col", "side", "centre", "rowword", "colword",
+                                             "ordinal", "superlative")]
+    if len(placed) != 2 or not any(s.kind in ("side", "extreme") for s in placed):
+        return None
+    rows = [s.value for s in placed if s.kind in ("side", "extreme", "row") and s.value in ("top", "bottom")]
+    cols = [s.value for s in placed if s.kind in ("extreme", "col") and s.value in ("left", "right")]
+    return Cell(rows[0], cols[0]) if len(rows) == 1 and len(cols) == 1 else None
+
+
 def _position(spans: list[_Span]) -> Cell | Extreme | Ordinal | Superlative | None:
+    corner = _corner(spans)
+    if corner is not None:
+        return corner
     ranked = _ranked(spans)
     if ranked is not None:
         return ranked
@@ -518,13 +605,22 @@ def _split_relation(spans: list[_Span]) -> tuple[list[_Span], str | None, list[_
              if not (s.kind == "of" and i > 0 and (spans[i - 1].kind in ("ordinal", "superlative", "extreme", "noun")
                                                    or (spans[i - 1].kind == "group" and _category_next(spans, i + 1))))]
     found: list[tuple[int, int, str]] = []  # (start, end of the relation words, direction)
+    skip_to = 0
     for i, s in enumerate(spans):
+        if i < skip_to:
+            continue
+        middle = _middle_end(spans, i)
+        if middle is not None:  # "in the middle of the three", "between the other two"
+            found.append((i, middle, "middle"))
+            skip_to = middle
+            continue
+        if s.kind == "between":
+            found.append((i, len(spans), "between"))
+            break  # the references' own words ("the orange on the right", "the bottle nearest you") follow
         if (s.kind == "rel" and s.value in ("nearest", "farthest") and i + 1 < len(spans)
                 and spans[i + 1].kind in NOUN_KINDS and not any(x.kind in NOUN_KINDS for x in spans[:i])):
             # An adjective before the noun ("the nearest bottle", "the far cup"): from the robot.
             found.append((i, i + 1, f"robot_{s.value}"))
-        elif s.kind == "between":
-            found.append((i, len(spans), "between"))
         elif s.kind == "rel":
             end = i + 1
             while end < len(spans) and spans[end].kind == "filler" and spans[end].value == "to":
@@ -553,6 +649,8 @@ def _split_relation(spans: list[_Span]) -> tuple[list[_Span], str | None, list[_
         raise OgrgError("the instruction relates the object to more than one reference; "
                         "use one, e.g. 'the cup below the sponge'")
     start, end, direction = found[0]
+    if direction == "middle":
+        return spans[:start] + spans[end:], direction, spans[start:end]
     if direction.startswith("robot_"):
         rest = spans[end:]
         for j, s in enumerate(rest):  # "the closest cup to the sponge": to that object, not the robot
@@ -574,6 +672,30 @@ def _split_relation(spans: list[_Span]) -> tuple[list[_Span], str | None, list[_
         # The relation said first: "to the left of the gelatin box, the cup".
         return before + after[commas[0] + 1:], direction, after[:commas[0]]
     return before, direction, after
+
+
+_MIDDLE_WORDS = ("the", "of", "them", "lot", "bunch", "rest")
+
+
+def _middle_end(spans: list[_Span], i: int) -> int | None:
+    """Where "in the middle of the three" / "between the other two" / "between the others" that starts at ``i``
+    ends (the index after it), or None: a centre word and "of", or "between", then only "the", a count of three
+    or "the other two" (of three), up to the end or a comma."""
+    if spans[i].kind == "centre" and i + 1 < len(spans) and spans[i + 1].kind == "of":
+        k = i + 2
+    elif spans[i].kind == "between":
+        k = i + 1
+    else:
+        return None
+    end = next((j for j in range(k, len(spans)) if spans[j].words == ","), len(spans))
+    said = spans[k:end]
+    counted = [x for x in said if x.kind in ("count", "others")]
+    if len(counted) != 1 or any(x.kind not in ("count", "others") and x.words not in _MIDDLE_WORDS for x in said):
+        return None
+    c = counted[0]
+    if (c.kind, c.value) not in (("count", "3"), ("others", "2"), ("others", "")):
+        return None
+    return end
 
 
 def _names_reference(spans: list[_Span]) -> bool:
@@ -616,15 +738,77 @@ def _reference_noun(spans: list[_Span]) -> Noun:
     return ref
 
 
+_BETWEEN_HINT = "e.g. 'the cup between the sponge and the apple on the right'"
+
+
+def _placed_reference(spans: list[_Span]) -> tuple[Noun, RefPlace | None]:
+    """A reference of "between": its noun, and where it stands when said ("the pudding box on the right", "the
+    second cup from the left", "the bottle nearest you", "the nearest bottle"); a relation to another object is
+    refused (one reference at a time)."""
+    rels = [i for i, s in enumerate(spans) if s.kind == "rel"]
+    robot = _reference_from_robot(spans, rels[0]) if rels else None
+    if rels and (len(rels) > 1 or robot is None):
+        raise OgrgError("place an object of 'between' by a side or from the robot ('the cup on the right', "
+                        f"'the cup nearest you'), not by another object; {_BETWEEN_HINT}")
+    rest = [s for j, s in enumerate(spans) if j not in rels]
+    ref, unknown = _noun(rest, "reference object")
+    if unknown:
+        raise OgrgError(f"{_unknown_error(unknown, ref)} (in the reference object)")
+    if any(s.kind in ("count", "others") for s in rest):
+        raise OgrgError(f"name each object of 'between' once, {_BETWEEN_HINT}, or say 'between the two cups'")
+    place = _position(rest)
+    if robot is not None and place is not None:
+        raise OgrgError(f"place each object of 'between' one way, {_BETWEEN_HINT}")
+    return ref, robot or place
+
+
+def _reference_from_robot(spans: list[_Span], i: int) -> FromRobot | None:
+    """The relation word at ``i`` of a reference, read from the robot ("the bottle nearest you", "the nearest
+    bottle", "the bottle furthest away"); None where it relates to another object."""
+    before, after = spans[:i], spans[i + 1:]
+    direction = spans[i].value
+    if not any(s.kind in NOUN_KINDS for s in before):  # "the nearest bottle": an adjective
+        if direction in ("nearest", "farthest") and not any(s.kind not in ("filler", *NOUN_KINDS) for s in after):
+            return FromRobot(direction == "nearest")
+        return None
+    return _from_robot(direction, after)
+
+
 def _between(spans: list[_Span]) -> Between:
     ands = [i for i, s in enumerate(spans) if s.kind == "and"]
+    if not ands and [s.value for s in spans if s.kind == "count"] == ["2"]:
+        return _between_pair([s for s in spans if s.kind != "count"])
     if len(ands) != 1:
-        raise OgrgError("say between which two objects, e.g. 'the cup between the sponge and the apple'")
-    first, second = (_reference_noun(part) for part in (spans[:ands[0]], spans[ands[0] + 1:]))
+        raise OgrgError(f"say between which two objects, {_BETWEEN_HINT}")
+    (first, first_at), (second, second_at) = (_placed_reference(part)
+                                              for part in (spans[:ands[0]], spans[ands[0] + 1:]))
+    # "between the bottle nearest you and the one on the right": "the one" is another of the same.
+    first, second = (first if first.said else second), (second if second.said else first)
     if not (first.said and second.said):
-        raise OgrgError("name both objects of 'between' by colour or category, "
-                        "e.g. 'the cup between the sponge and the apple'")
-    return Between(first, second)
+        raise OgrgError(f"name both objects of 'between' by colour or category, {_BETWEEN_HINT}")
+    return Between(first, second, first_at, second_at)
+
+
+def _between_pair(spans: list[_Span]) -> Between:
+    """"between the two oranges": the two objects the noun names; "the two soup cans at the back": the two
+    outermost towards that side."""
+    noun, place = _placed_reference(spans)
+    if not noun.said:
+        raise OgrgError("name the two objects of 'between', e.g. 'the cup between the two apples'")
+    if place is None:
+        return Between(noun, noun, pair=True)
+    side = place.side if isinstance(place, Extreme) else _bare_cell_side(place)
+    if side is None:
+        raise OgrgError("place the two objects of 'between' by one side, e.g. 'between the two cans at the back'")
+    return Between(noun, noun, Ordinal(side, 1), Ordinal(side, 2))
+
+
+def _bare_cell_side(place: object) -> str | None:
+    """The side of a whole row or column ("on the left", "at the top"); None for anything else."""
+    if not isinstance(place, Cell) or (place.row is None) == (place.col is None):
+        return None
+    side = place.col if place.row is None else place.row
+    return side if side in ("left", "right", "top", "bottom") else None
 
 
 def _from_robot(direction: str, ref_spans: list[_Span]) -> FromRobot | None:
@@ -672,6 +856,55 @@ def _ordinal_from_robot(direction: str | None, target_spans: list[_Span], ref_sp
     return Ordinal("bottom" if nearest else "top", int(ordinals[0].value))
 
 
+_PARTITIVE_BEFORE = ("ordinal", "superlative", "extreme", "noun")
+
+
+def _partitive_first(spans: list[_Span]) -> list[_Span]:
+    """"of the two cracker boxes, take the second one from the left", "of the markers, the one on the right": the
+    group said first, then which of it; read as the group's noun with the rest. A count of the group ("of the two
+    cracker boxes", "the bigger of the two cups") says how many there are, not which: dropped and listed."""
+    for j, s in enumerate(spans):
+        if s.kind == "count" and j >= 2 and spans[j - 1].words == "the" and spans[j - 2].kind == "of" and (
+                j == 2 or spans[j - 3].kind in _PARTITIVE_BEFORE):
+            s.kind, s.value, s.ignored = "filler", s.words, True
+    first = next((j for j, s in enumerate(spans) if s.kind != "filler"), None)
+    comma = next((j for j, s in enumerate(spans) if s.words == ","), None)
+    if first is None or comma is None or spans[first].kind != "of" or comma < first:
+        return spans
+    group = spans[first + 1:comma]
+    if not any(s.kind in NOUN_KINDS for s in group) or any(s.kind not in ("filler", *NOUN_KINDS) for s in group):
+        return spans
+    return spans[:first] + group + spans[comma + 1:]  # "the apples, grab the one closest to you"
+
+
+def _counted_once(target_spans: list[_Span]) -> None:
+    """A count left in the object's own words names several objects ("the two cups"): refused."""
+    counts = [s.words for s in target_spans if s.kind in ("count", "others")]
+    if counts:
+        raise OgrgError(f"'{counts[0]}' names several objects; name one, e.g. 'the red cup', or place it "
+                        f"with 'between the two cups' or 'in the middle of the three'")
+
+
+def _one_size(noun: Noun) -> bool:
+    """Every catalog object the noun names has the same shape and size (a red block is a red block)."""
+    named = {(o.geometry, o.size) for o in catalog.CATALOG if noun.matches(o.name)}
+    return noun.said and len(named) == 1
+
+
+def _described_size(spans: list[_Span], noun: Noun, placed_elsewhere: bool) -> list[_Span]:
+    """"on the far left, the small red block": a plain size word ("small", not "smaller" or "smallest") describes
+    where it cannot pick (the noun's objects are all of one size) and a position or relation picks instead;
+    dropped and listed. Anywhere else it ranks, as before."""
+    plain = [s for s in spans if s.kind == "superlative" and s.words in words.PLAIN_SIZE_WORDS]
+    placed = [s for s in spans if s.kind in ("extreme", "row", "col", "side", "centre", "rowword", "colword",
+                                             "ordinal", "superlative") and s not in plain]
+    if not plain or not (placed or placed_elsewhere) or not _one_size(noun):
+        return spans
+    for s in plain:
+        s.kind, s.value, s.ignored = "filler", s.words, True
+    return spans
+
+
 def parse(text: str) -> Query:
     """What ``text`` says, before looking at a scene. Raises OgrgError when it says nothing usable."""
     tokens = _tokens(text)
@@ -681,9 +914,12 @@ def parse(text: str) -> Query:
         raise OgrgError(f"the instruction is empty: say which object to pick, e.g. '{EXAMPLE}'")
     _classify_unknown(said)
     spans = [s for s in said if not (s.kind == "unknown" and s.ignored)]  # read as if not said; listed below
+    spans = _partitive_first(spans)
     target_spans, direction, ref_spans = _split_relation(spans)
     _one_object(target_spans if direction == "between" else spans)
     noun, unknown = _noun(target_spans, "object")
+    _counted_once(target_spans)
+    target_spans = _described_size(target_spans, noun, placed_elsewhere=direction is not None)
     spoken = _place_said(direction, ref_spans) or _ordinal_from_robot(direction, target_spans, ref_spans)
     position = _position(target_spans) if not isinstance(spoken, Ordinal) else None
     if unknown:
@@ -705,6 +941,8 @@ def parse(text: str) -> Query:
                         "use one, e.g. 'the top left cup' or 'the cup below the sponge'")
     if direction.startswith("robot_"):
         return query(FromRobot(nearest=direction == "robot_nearest"))
+    if direction == "middle":
+        return query(Middle())
     if direction == "between":
         return query(_between(ref_spans))
     robot = _from_robot(direction, ref_spans)

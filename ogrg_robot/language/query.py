@@ -131,26 +131,60 @@ class Ordinal:
 class Superlative:
     """The candidate with the most (or least) of a catalog measure: "the biggest box", "the tallest one"."""
 
-    measure: str  # size (volume) or height
+    measure: str  # size (volume), height or length (the longest side seen from above)
     most: bool
 
     def word(self) -> str:
         return {("size", True): "biggest", ("size", False): "smallest", ("height", True): "tallest",
-                ("height", False): "shortest"}[(self.measure, self.most)]
+                ("height", False): "shortest", ("length", True): "longest",
+                ("length", False): "least long"}[(self.measure, self.most)]
+
+
+RefPlace = Cell | Extreme | Ordinal | Superlative | FromRobot  # where a reference of "between" stands
+
+
+def _place_text(where: RefPlace | None) -> str:
+    """A reference's place, said after its noun ("on the right", "nearest to the robot")."""
+    if where is None:
+        return ""
+    if isinstance(where, Extreme):
+        return f" at the {where.side}most"
+    if isinstance(where, Ordinal):
+        return f" {where.word()} from the {where.side}"
+    if isinstance(where, Superlative):
+        return f" that is {where.word()}"
+    return " " + where.text()
 
 
 @dataclass(frozen=True)
 class Between:
-    """The candidate between two reference objects: "the cup between the sponge and the apple"."""
+    """The candidate between two reference objects: "the cup between the sponge and the apple", "between the
+    orange and the pudding box on the right" (a reference placed by ``*_at``), "between the two oranges" (``pair``:
+    the two objects its noun names, both references)."""
 
     first: Noun
     second: Noun
+    first_at: RefPlace | None = None
+    second_at: RefPlace | None = None
+    pair: bool = False
 
     def text(self) -> str:
-        return f"between the {self.first.text()} and the {self.second.text()}"
+        if self.pair:
+            return f"between the two {self.first.text()}s"
+        return (f"between the {self.first.text()}{_place_text(self.first_at)} "
+                f"and the {self.second.text()}{_place_text(self.second_at)}")
 
 
-Spoken = FromRobot | Ordinal | Superlative | Between
+@dataclass(frozen=True)
+class Middle:
+    """The one of three candidates that lies between the other two: "the cup in the middle of the three", "the
+    blue cup between the other two"."""
+
+    def text(self) -> str:
+        return "in the middle of the three"
+
+
+Spoken = FromRobot | Ordinal | Superlative | Between | Middle
 
 
 @dataclass(frozen=True)

@@ -14,9 +14,11 @@ from ogrg_robot.language.query import (
     Cell,
     Extreme,
     FromRobot,
+    Middle,
     Noun,
     Ordinal,
     Query,
+    RefPlace,
     Relation,
     Spoken,
     Superlative,
@@ -135,10 +137,13 @@ def ordinal_scores(positions: Sequence[Sequence[float]], side: str, rank: int) -
 
 
 def size_of(name: str, measure: str) -> float:
-    """The catalog object's volume (m^3) or height (m)."""
+    """The catalog object's volume (m^3), height (m) or length (m: its longest side seen from above, as it stands
+    on the table)."""
     obj = catalog.get(name)
     if measure == "height":
         return obj.height
+    if measure == "length":
+        return length_of(name)
     r = obj.size[0]
     if obj.geometry == "box":
         return obj.size[0] * obj.size[1] * obj.size[2]
@@ -147,6 +152,30 @@ def size_of(name: str, measure: str) -> float:
     if obj.geometry == "sphere":
         return 4 / 3 * math.pi * r ** 3
     return math.pi * r * r * (obj.size[1] + 4 / 3 * r)  # capsule
+
+
+def length_of(name: str) -> float:
+    """The catalog object's longest extent seen from above (m), as it stands on the table (a capsule lies on its
+    side)."""
+    obj = catalog.get(name)
+    r = obj.size[0]
+    if obj.geometry == "box":
+        return max(obj.size[0], obj.size[1])
+    if obj.geometry in ("cylinder", "sphere"):
+        return 2 * r
+    return obj.size[1] + 2 * r  # capsule
+
+
+def middle_scores(positions: Sequence[Sequence[float]]) -> list[float]:
+    """Of three candidates, per candidate: > 0 for the one that lies between the other two (the margin of
+    ``between_scores`` against them); -inf for every one when there are not three."""
+    if len(positions) != 3:
+        return [-math.inf] * len(positions)
+    out = []
+    for i, p in enumerate(positions):
+        a, b = (q for j, q in enumerate(positions) if j != i)
+        out.append(between_scores(a, b, [p])[0])
+    return out
 
 
 def superlative_scores(names: Sequence[str], where: Superlative) -> list[float]:
@@ -194,18 +223,49 @@ def _references(query: Query, objects: Sequence[SceneObject]) -> list[SceneObjec
     if isinstance(query.where, Relation):
         return [_reference(query.where.reference, objects)]
     if isinstance(query.where, Between):
-        return [_reference(query.where.first, objects), _reference(query.where.second, objects)]
+        return _between_references(query.where, objects)
     return []
+
+
+def _between_references(where: Between, objects: Sequence[SceneObject]) -> list[SceneObject]:
+    """The two references of "between": each by its noun and place, or (a pair) the only two its noun names."""
+    if where.pair:
+        matches = _matching(where.first, objects)
+        if len(matches) != 2:
+            raise OgrgError(f"'{where.text()}' needs two {where.first.text()}s; the scene has {len(matches)} "
+                            f"({_scene_summary(objects)})")
+        return matches
+    return [_placed_reference(where.first, where.first_at, objects),
+            _placed_reference(where.second, where.second_at, objects)]
+
+
+def _placed_reference(ref: Noun, place: RefPlace | None, objects: Sequence[SceneObject]) -> SceneObject:
+    """The one object ``ref`` names at ``place`` (as a target there would be read); OgrgError where none or
+    several do."""
+    if place is None:
+        return _reference(ref, objects)
+    matches = _matching(ref, objects)
+    wording = Query(ref, place).text()
+    values = _place_scores(place, matches, objects, DEFAULT_WORKSPACE) if matches else []
+    chosen = [o for o, v in zip(matches, values) if v > 0]
+    if len(chosen) != 1:
+        raise OgrgError(f"{len(chosen)} objects match the reference '{wording}'; name it so that only one matches "
+                        f"({_scene_summary(objects)})")
+    return chosen[0]
 
 
 def _widened(noun: Noun) -> list[Noun]:
     """"the block" where the scene has only wooden blocks: the categories whose last word the noun's category is
     ("block" -> "wooden block"). Read only where nothing matches the category itself, so it never picks among
-    objects that do."""
+    objects that do, and by a superlative, which compares all that its head names."""
+    return [dataclasses.replace(noun, category=c) for c in widened_categories(noun)]
+
+
+def widened_categories(noun: Noun) -> list[str]:
+    """The categories whose last word the noun's category is ("block" -> ["wooden block"])."""
     if noun.category is None:
         return []
-    return [dataclasses.replace(noun, category=c) for c in sorted({o.category for o in catalog.CATALOG})
-            if c.endswith(" " + noun.category)]
+    return [c for c in sorted({o.category for o in catalog.CATALOG}) if c.endswith(" " + noun.category)]
 
 
 def _matching(noun: Noun, objects: Sequence[SceneObject]) -> list[SceneObject]:
@@ -232,7 +292,10 @@ def candidates(query: Query, objects: Sequence[SceneObject]) -> tuple[list[Scene
     if len(refs) == 2 and refs[0] is refs[1]:
         raise OgrgError("'between' needs two different objects, e.g. 'the cup between the sponge and the apple'")
     others = [o for o in objects if all(o is not r for r in refs)]
-    return _matching(query.noun, others), (refs[0] if refs else None)
+    cands = _matching(query.noun, others)
+    if isinstance(query.where, Superlative):  # "the biggest block": the wooden block is compared too
+        cands += [o for o in others if o not in cands and any(n.matches(o.name) for n in _widened(query.noun))]
+    return cands, (refs[0] if refs else None)
 
 
 def spoken_scores(where: Spoken, cands: Sequence[SceneObject], objects: Sequence[SceneObject]) -> list[float]:
@@ -244,7 +307,9 @@ def spoken_scores(where: Spoken, cands: Sequence[SceneObject], objects: Sequence
         return ordinal_scores(positions, where.side, where.rank)
     if isinstance(where, Superlative):
         return superlative_scores([o.name for o in cands], where)
-    a, b = (_reference(n, objects) for n in (where.first, where.second))
+    if isinstance(where, Middle):
+        return middle_scores(positions)
+    a, b = _between_references(where, objects)
     return between_scores(a.position, b.position, positions)
 
 
@@ -254,16 +319,24 @@ def scores(query: Query, objects: Sequence[SceneObject],
     cands, ref = candidates(query, objects)
     if query.where is None:
         return cands, [math.inf] * len(cands)
-    if isinstance(query.where, (FromRobot, Ordinal, Superlative, Between)):
-        return cands, spoken_scores(query.where, cands, objects)
-    p_ref = ref.position if ref is not None else None
-    values = where_scores(query.where, [o.position for o in cands], p_ref, workspace)
-    side = _bare_side(query.where)
+    if isinstance(query.where, Relation):
+        assert ref is not None
+        return cands, where_scores(query.where, [o.position for o in cands], ref.position, workspace)
+    return cands, _place_scores(query.where, cands, objects, workspace)
+
+
+def _place_scores(where: Cell | Extreme | Spoken, cands: Sequence[SceneObject], objects: Sequence[SceneObject],
+                  workspace: Workspace2D) -> list[float]:
+    """Each candidate's score for a place that needs no reference object (or, for "between", finds its own)."""
+    if isinstance(where, (FromRobot, Ordinal, Superlative, Between, Middle)):
+        return spoken_scores(where, cands, objects)
+    values = where_scores(where, [o.position for o in cands], None, workspace)
+    side = _bare_side(where)
     if side is not None and len(cands) > 1 and max(values) <= 0:
         # "the mug on the right" where no cup stands in the right column: of several, the rightmost, if it is
         # clearly so (one cup on the left is not "the cup on the right": that stays refused).
         values = [v - SIDE_FALLBACK_GAP for v in extreme_scores([o.position for o in cands], side)]
-    return cands, values
+    return values
 
 
 SIDE_FALLBACK_GAP = 0.03  # m: "the cup on the right" read as the rightmost only when it stands this clear of the next

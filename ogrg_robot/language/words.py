@@ -35,14 +35,25 @@ CASUAL_SPELLINGS = {"ya": "you", "yah": "you", "u": "you", "yer": "your", "lil":
 IGNORED = ("directly", "just", "exactly", "precisely", "straight", "immediately", "kindly", "kitchen",
            "please", "pls", "plz", "thanks", "me", "very",
            # "the tallest thing here", "that ball over there": in the scene; it picks no object among several.
-           "here", "your")
+           "here", "your",
+           "thx", "thanx", "ty")
 IGNORED_PHRASES = (("thank", "you"),)
+# Politeness and asides around the request that name no object: "real quick", "if you can", "that's all",
+# "pass it along", "the one i'm after" (after "am" / "are", "after" wants, it does not place).
+POLITE_PHRASES: tuple[tuple[str, ...], ...] = (
+    ("real", "quick"), ("if", "you", "can"), ("if", "you", "could"), ("if", "possible"), ("that", "is", "all"),
+    ("pass", "that", "along"), ("pass", "it", "along"), ("am", "after"), ("are", "after"))
+# A clause of politeness that runs to the end or to a comma: "when you get a moment", "whenever you can". Read
+# only where it says nothing the lexicon knows as a noun, a colour or a place.
+POLITE_CLAUSE_STARTS = (("when", "you"), ("whenever", "you"), ("once", "you"))
 # "right" is ignored only as in "right below" (before a relation word); elsewhere it is a side.
 EMPHASIS = "right"
 # Grammar around the request that the generator's filler lacks.
-MORE_FILLER = ("will", "am", "are", "have", "you", "it", "some", "us", "away", "okay", "ok", "hey", "gimme", "retrieve",
-               "collect", "reach", "find", "mind", "love", "passing", "grabbing", "handing", "getting", "bringing",
-               "fetching", "picking", "giving", "taking")
+MORE_FILLER = ("will", "am", "are", "have", "you", "it", "some", "us", "we", "away", "okay", "ok", "hey", "gimme",
+               "retrieve", "collect", "reach", "find", "mind", "love", "passing", "grabbing", "handing", "getting",
+               "bringing", "fetching", "picking", "giving", "taking",
+               # "the third cup counting from the left": how the rank is counted, said before "from"
+               "counting", "counted", "starting")
 MORE_FILLER_PHRASES = (("can", "i"), ("could", "i"), ("may", "i"), ("be", "so", "kind", "as", "to"), ("you", "all"))
 # A word that stands for the object said by what follows: "whichever is tallest", "the largest of the lot",
 # "the biggest piece of fruit" (a partitive noun before "of": the noun after it names the object).
@@ -59,8 +70,17 @@ COMPOUND_LINKS = ("to", "the")  # may stand between "and" and the side: "up and 
 # The relation said first, then "there is" / "is" and the object: "below the sponge there's a red cup, grab it".
 THERE = "there"
 IS = "is"
+THEN = "then"  # "right then, the plum": an interjection
+HERE_THERE = ("here", "there")  # "the apple right there": "right" stresses where, it is no side
 # A place said as the workspace's end: "at the far end" is the back, "the near end" the front.
-END_PHRASES = {("far", "end"): "back", ("back", "end"): "back", ("near", "end"): "front", ("front", "end"): "front"}
+END_PHRASES = {(end, part): side for part in ("end", "side", "corner")
+               for end, side in (("far", "back"), ("back", "back"), ("near", "front"), ("front", "front"))
+               if (end, part) != ("near", "side")}  # "on the near side": nearest the robot, as round 2 read it
+# "towards the back", "at the right edge": words that only lead to, or end, a side said next to them.
+TOWARD_WORDS = ("toward", "towards")
+EDGE_WORDS = ("edge", "end", "side")
+# "further off", "farther off": far away.
+OFF = "off"
 
 
 def _partial_nouns() -> dict[str, str]:
@@ -80,15 +100,24 @@ SYNONYMS = _partial_nouns() | {
     # Brands people call the objects by (the YCB objects the catalog models).
     "kleenex": "tissue box", "cheezit": "cracker box", "campbell": "soup can", "campbells": "soup can",
     "starkist": "tuna can", "folgers": "coffee can", "domino": "sugar box", "french": "mustard bottle",
-    "frenchs": "mustard bottle", "sharpie": "marker", "nerf": "foam brick", "lego": "block",
+    "frenchs": "mustard bottle", "sharpie": "marker", "nerf": "foam brick", "lego": "block", "dove": "soap bar",
+    "scrubber": "sponge", "scourer": "sponge", "teacup": "cup", "wood": "wooden block",
 }
-BRAND_PHRASES: dict[tuple[str, ...], str] = {("maxwell", "house"): "coffee can"}
+BRAND_PHRASES: dict[tuple[str, ...], str] = {
+    ("maxwell", "house"): "coffee can",
+    # What a thing is for, said before another head: a coffee mug is a cup (not the coffee can), a scrub pad the
+    # sponge, a pudding mix the pudding box.
+    ("coffee", "mug"): "cup", ("coffee", "cup"): "cup", ("tea", "cup"): "cup", ("tea", "mug"): "cup",
+    ("scrub", "pad"): "sponge", ("scouring", "pad"): "sponge",
+    ("pudding", "mix"): "pudding box", ("jello", "mix"): "gelatin box", ("gelatin", "mix"): "gelatin box",
+}
 # Another word for a category's last word: "foam block" is the foam brick, "tuna tin" the tuna can.
 HEAD_SYNONYMS = {"brick": ("block",), "block": ("brick",), "can": ("tin",)}
 
 
 def head_synonym_phrases() -> dict[tuple[str, ...], str]:
-    """("foam", "block") -> "foam brick": a two-word category said with another word for its last word."""
+    """("foam", "block") -> "foam brick": a two-word category said with another word for its last word; and a
+    one-word name of it ("nerf" for the foam brick) before its last word or another word for that ("nerf block")."""
     out: dict[tuple[str, ...], str] = {}
     for c in CATEGORIES:
         first, *rest = c.split()
@@ -96,6 +125,11 @@ def head_synonym_phrases() -> dict[tuple[str, ...], str]:
             for other in HEAD_SYNONYMS.get(rest[0], ()):
                 if f"{first} {other}" not in CATEGORIES:
                     out[(first, other)] = c
+    for name, c in SYNONYMS.items():
+        *_, head = c.split()
+        if " " in c and name not in (c.split()[0], head):
+            for other in (head, *HEAD_SYNONYMS.get(head, ())):
+                out.setdefault((name, other), c)
     return out
 
 # A flavour said before a packaged food ("the chocolate pudding", "strawberry jello"): some are also colour names,
@@ -105,13 +139,17 @@ FLAVOURED = ("pudding box", "gelatin box", "soup can", "cracker box")
 
 # A word for several categories: the last word they share ("box", "can"), and what people call fruit.
 _FRUIT = ("apple", "banana", "lemon", "orange", "peach", "pear", "plum")
+_TOOLS = ("screwdriver",)
 GROUPS: dict[str, frozenset[str]] = {
     "box": frozenset(c for c in CATEGORIES if c.endswith(" box")),
     "can": frozenset(c for c in CATEGORIES if c.endswith(" can")),
     "tin": frozenset(c for c in CATEGORIES if c.endswith(" can")),
     "ball": frozenset(c for c in CATEGORIES if c.endswith("ball")),
     "fruit": frozenset(c for c in CATEGORIES if c in _FRUIT),
+    "tool": frozenset(c for c in CATEGORIES if c in _TOOLS),
 }
+# A superlative compares everything its head names: "the biggest block" of red blocks and a wooden block is the
+# wooden one (a category whose last word is the head, as "wooden block" is a block).
 
 # Robot-centred words: who "me" is when the instruction relates to the speaker at the robot.
 ROBOT_WORDS = ("robot", "arm", "gripper")
@@ -127,7 +165,15 @@ ORDINALS = {"first": 1, "second": 2, "third": 3, "fourth": 4, "fifth": 5}
 _ORDINAL_NAMES = {rank: w for w, rank in ORDINALS.items()}
 # (measure, most): "biggest" the most volume, "shortest" the least height.
 SUPERLATIVES = {"biggest": ("size", True), "largest": ("size", True), "smallest": ("size", False),
-                "tiniest": ("size", False), "tallest": ("height", True), "shortest": ("height", False)}
+                "tiniest": ("size", False), "tallest": ("height", True), "shortest": ("height", False),
+                "longest": ("length", True)}
+# A plain size word ("the small red block") describes rather than ranks where the noun's catalog objects are all
+# of one size and another position picks the object ("on the far left, the small red block").
+PLAIN_SIZE_WORDS = ("big", "large", "small", "little", "tiny", "tall", "short")
+# Counts said of the references or the candidates: "between the two oranges", "in the middle of the three",
+# "of the two cracker boxes, ...". Anywhere else a count still names several objects, and is refused.
+COUNTS = {"two": 2, "three": 3}
+OTHERS = ("other", "others")  # "the other two": only right after "the", before a count
 # Of a few, "the big box" and "the bigger box" mean the biggest: plain and comparative words read as superlatives.
 SIZE_WORDS = {"big": "biggest", "bigger": "biggest", "large": "largest", "larger": "largest", "small": "smallest",
               "smaller": "smallest", "little": "smallest", "tiny": "tiniest", "tall": "tallest", "taller": "tallest",

@@ -39,8 +39,8 @@ from ogrg_robot.language.query import Between, Relation
 from ogrg_robot.model.config import OGRGConfig
 from ogrg_robot.model.inference_config import DEFAULT_INFERENCE, InferenceConfig
 from ogrg_robot.model.preprocess import FrameTensors, prepare_frame, tokenize, unletterbox
-from ogrg_robot.model.regions import Region, fit_scores, objects_in, table_height
-from ogrg_robot.model.routes import Route, noun_texts, route
+from ogrg_robot.model.regions import Region, fit_scores, objects_in, pick_references, placed, table_height
+from ogrg_robot.model.routes import Route, candidate_texts, noun_texts, route
 from ogrg_robot.perception import Grounding
 
 MIN_REGION_SHARE = 2.5e-4  # of the frame: a smaller region of the noun's mask is a speck, not a candidate
@@ -180,15 +180,26 @@ class OGRGGrounder:
         where = query.where
         references = [where.reference] if isinstance(where, Relation) else \
             [where.first, where.second] if isinstance(where, Between) else []
-        nouns = [noun_texts(n) for n in references] + [noun_texts(query.noun)]
+        nouns = [noun_texts(n) for n in references] + [candidate_texts(query)]
         flat = asked(frame, [t for texts in nouns for t in texts], scores)
         maps, at = [], 0
         for texts in nouns:  # each noun's maps, in its texts' order
             maps.append(flat[at : at + len(texts)])
             at += len(texts)
+        # The relation step keeps its own candidates as they always were; the spoken ones drop specks by size and
+        # cut a region that holds several objects.
+        objects = way.kind != "relation"
+        table_z = table_height(frame) if objects else 0.0
         reference_masks: list[np.ndarray] = []
         p_refs: list[tuple[float, float]] = []
-        for ref_maps in maps[:-1]:
+        if isinstance(where, Between) and placed(where):  # "the orange on the right", "the two oranges"
+            regions = [self._candidates(frame, list(zip(texts, ref_maps)), [], True, table_z)
+                       for texts, ref_maps in zip(nouns[:-1], maps[:-1])]
+            picked = pick_references(where, regions, frame, table_z)
+            if picked is None:
+                return None
+            reference_masks, p_refs = [r.mask for r in picked], [r.position for r in picked]
+        for ref_maps in maps[:-1] if not reference_masks else []:
             mask = self._likeliest_of(ref_maps)
             if mask is None:
                 return None
@@ -197,10 +208,6 @@ class OGRGGrounder:
                 return None
             reference_masks.append(mask)
             p_refs.append((float(p[0]), float(p[1])))
-        # The relation step keeps its own candidates as they always were; the spoken ones drop specks by size and
-        # cut a region that holds several objects.
-        objects = way.kind != "relation"
-        table_z = table_height(frame) if objects else 0.0
         found = self._candidates(frame, list(zip(nouns[-1], maps[-1])), reference_masks, objects, table_z)
         if not found:
             return None

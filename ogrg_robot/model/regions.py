@@ -20,7 +20,17 @@ from scipy.cluster.vq import kmeans2
 from ogrg_robot.grasp.geometric import TABLE_TOLERANCE, ObjectPoints, mask_position, pixels_to_base
 from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.language import spatial
-from ogrg_robot.language.query import Between, Cell, Extreme, FromRobot, Ordinal, Query, Relation, Superlative
+from ogrg_robot.language.query import (
+    Between,
+    Cell,
+    Extreme,
+    FromRobot,
+    Middle,
+    Ordinal,
+    Query,
+    Relation,
+    Superlative,
+)
 from ogrg_robot.sim import catalog
 
 TOP_QUANTILE = 0.95  # of a region's heights: its top, above the few points that bleed past its edge
@@ -109,8 +119,22 @@ def region_measure(frame: RGBDFrame, mask: np.ndarray, measure: str, table_z: fl
     points = ObjectPoints(frame, mask).points
     if not len(points):
         return 0.0
+    if measure == "length":
+        return region_length(points, table_z)
     height = max(float(np.quantile(points[:, 2], TOP_QUANTILE)) - table_z, 0.0)
     return height if measure == "height" else footprint(points, table_z) * height
+
+
+def region_length(points: np.ndarray, table_z: float) -> float:
+    """A region's longest extent seen from above (m): the spread of its points above the table along their main
+    axis, between the quantiles that leave out the few points bleeding past its edge."""
+    above = points[points[:, 2] > table_z + TABLE_TOLERANCE][:, :2]
+    if len(above) < 2:
+        return 0.0
+    centred = above - above.mean(axis=0)
+    axis = np.linalg.svd(centred, full_matrices=False)[2][0]
+    along = centred @ axis
+    return float(np.quantile(along, TOP_QUANTILE) - np.quantile(along, 1 - TOP_QUANTILE))
 
 
 def fit_scores(query: Query, found: list[Region], p_refs: list[tuple[float, float]], frame: RGBDFrame,
@@ -128,6 +152,8 @@ def fit_scores(query: Query, found: list[Region], p_refs: list[tuple[float, floa
         return (spatial.nearest_scores if where.nearest else spatial.farthest_scores)(spatial.ROBOT_BASE, positions)
     if isinstance(where, Between):
         return spatial.between_scores(p_refs[0], p_refs[1], positions)
+    if isinstance(where, Middle):  # of three candidates, the one between the other two
+        return spatial.middle_scores(positions) if len(found) == 3 else None
     if isinstance(where, Ordinal):
         fits = spatial.ordinal_scores(positions, where.side, where.rank)
         return None if max(fits) == -math.inf else fits
@@ -135,3 +161,39 @@ def fit_scores(query: Query, found: list[Region], p_refs: list[tuple[float, floa
     sign = 1.0 if where.most else -1.0
     v = [sign * region_measure(frame, c.mask, where.measure, table_z) for c in found]
     return [vi - max((o for j, o in enumerate(v) if j != i), default=-math.inf) for i, vi in enumerate(v)]
+
+
+def placed(where: Between) -> bool:
+    """A "between" whose references are placed ("the orange on the right") or a pair ("the two oranges"): each
+    reference is picked among its noun's regions, not as its likeliest region."""
+    return where.pair or where.first_at is not None or where.second_at is not None
+
+
+def pick_references(where: Between, found: list[list[Region]], frame: RGBDFrame,
+                    table_z: float) -> list[Region] | None:
+    """The two references of a placed "between" among each one's candidate regions (``found``, one list per
+    reference): a pair's two regions (None unless its noun lights exactly two), or each the region its place
+    names. None where a reference finds nothing."""
+    if where.pair:
+        return found[0] if len(found[0]) == 2 else None
+    picked: list[Region] = []
+    for noun, place, regions in ((where.first, where.first_at, found[0]), (where.second, where.second_at, found[1])):
+        others = [r for r in regions if not any(_same(r, p) for p in picked)]  # "the one on the right": another
+        best = _placed_region(Query(noun, place), others, frame, table_z)
+        if best is None:
+            return None
+        picked.append(best)
+    return picked
+
+
+def _same(a: Region, b: Region) -> bool:
+    """Two regions cover one object (most of the smaller lies in the other)."""
+    return 2 * int((a.mask & b.mask).sum()) >= min(int(a.mask.sum()), int(b.mask.sum()))
+
+
+def _placed_region(query: Query, found: list[Region], frame: RGBDFrame, table_z: float) -> Region | None:
+    """The region ``query`` (a noun and its place, or none: the surest) names among ``found``."""
+    if not found:
+        return None
+    fits = fit_scores(query, found, [], frame, table_z)
+    return None if fits is None else found[int(np.argmax(fits))]

@@ -19,10 +19,12 @@ samples it over seeded scenes.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from dataclasses import dataclass
 
 from ogrg_robot.errors import OgrgError
+from ogrg_robot.language import spatial
 from ogrg_robot.language.generate import CELL_WORDS_COL, CELL_WORDS_ROW, EXTREME_FORMS, SHORT_VERBS, VERBS
 from ogrg_robot.language.parse import parse
 from ogrg_robot.language.query import (
@@ -31,6 +33,7 @@ from ogrg_robot.language.query import (
     Cell,
     Extreme,
     FromRobot,
+    Middle,
     Noun,
     Ordinal,
     Query,
@@ -103,6 +106,16 @@ def noun_texts(noun: Noun) -> tuple[str, ...]:
     return tuple(texts) or (f"the {noun.text()}",)
 
 
+def candidate_texts(query: Query) -> tuple[str, ...]:
+    """What the network is asked for the query's candidates: the noun's texts, and for a superlative those of the
+    categories its head also names ("the biggest block": "the block" and "the wooden block")."""
+    texts = noun_texts(query.noun)
+    if isinstance(query.where, Superlative):
+        texts += tuple(t for c in spatial.widened_categories(query.noun)
+                       for t in noun_texts(dataclasses.replace(query.noun, category=c)) if t not in texts)
+    return texts
+
+
 def _needs_categories(noun: Noun) -> bool:
     """A noun the network never saw as said: it is asked for each of its categories instead."""
     return len(noun_texts(noun)) > 1 or noun.group is not None or (noun.category is None and noun.shape is None)
@@ -121,7 +134,7 @@ def route(instruction: str, relations: str = "geometric") -> Route:
     if isinstance(query.where, Relation):
         return Route("relation", said, query)
     # The generator writes none of these: should their regions find nothing, the network gets the canonical wording.
-    if isinstance(query.where, (FromRobot, Ordinal, Superlative, Between)):
+    if isinstance(query.where, (FromRobot, Ordinal, Superlative, Between, Middle)):
         return Route("spoken", query.text(), query)
     if _needs_categories(query.noun) or (said != instruction and isinstance(query.where, (Cell, Extreme))):
         return Route("noun", query.text(), query)
