@@ -20,7 +20,7 @@ from ogrg_robot.model.backbones import load_tokenizer
 from ogrg_robot.model.config import preset_config
 from ogrg_robot.model.inference import OGRGGrounder, TextScores
 from ogrg_robot.model.inference_config import INFERENCE_SETTINGS
-from ogrg_robot.model.routes import generator_like, network_text, noun_texts, route
+from ogrg_robot.model.routes import generator_like, network_text, noun_texts, plain_texts, route, widened_route
 from ogrg_robot.model.views import with_views
 from ogrg_robot.sim import catalog, scenes
 
@@ -96,7 +96,12 @@ def test_every_generated_instruction_reaches_the_network_as_before():
         assert network_text(ins.text) == (None if relation else ins.text)
         scorer = Recorder()
         grounder.ground_scored(frame, ins.text, scorer)
-        assert scorer.calls == calls_before_spoken_language(ins.text), ins.text
+        before = calls_before_spoken_language(ins.text)
+        assert scorer.calls[: len(before)] == before, ins.text
+        if len(scorer.calls) > len(before):  # only after nothing was found for a bare "block": is it a wooden one?
+            wider = widened_route(way)
+            assert wider is not None and way.query is not None, ins.text
+            assert scorer.calls[len(before)] == list(plain_texts(way.query.noun)), ins.text
         kinds[ins.kind] = kinds.get(ins.kind, 0) + 1
     assert set(kinds) == set(language.KINDS) and min(kinds.values()) > 300, kinds  # sampled widely
 
@@ -330,3 +335,38 @@ def test_spoken_queries_through_the_flipped_views():
                             ("the red mug at the very back", "far"),
                             ("the red cup that's furthest to the right", "middle")):
             assert covered_object(grounder.ground(s.frame, text).mask, s.masks) == meant, text
+
+
+class Answers(Recorder):
+    """A scorer that finds an object (a square of certainty) only for the texts in ``found``."""
+
+    def __init__(self, found: dict[str, tuple[int, int]], shape=(24, 32)) -> None:
+        super().__init__(shape)
+        self.found = found
+
+    def __call__(self, frame, texts):
+        self.calls.append(list(texts))
+        maps = []
+        for text in texts:
+            score = np.zeros(self.shape, np.float32)
+            if text in self.found:
+                row, col = self.found[text]
+                score[row : row + 6, col : col + 6] = 1.0
+            maps.append(score)
+        return TextScores(maps, None, {})
+
+
+def test_the_block_is_the_wooden_block_only_where_the_network_finds_no_plain_block():
+    grounder, frame = bare_grounder(), small_frame()
+    wooden = Answers({"the wooden block": (8, 10)})
+    found = grounder.ground_scored(frame, "grab the block", wooden)
+    assert found.mask[10, 12] and found.mask.sum() == 36
+    assert wooden.calls == [["grab the block"], ["the red block", "the blue block", "the green block"],
+                            ["the wooden block"]]
+    both = Answers({"grab the block": (2, 2), "the wooden block": (8, 10)})  # a plain block is seen: it is the one
+    found = grounder.ground_scored(frame, "grab the block", both)
+    assert found.mask[4, 4] and not found.mask[10, 12] and both.calls == [["grab the block"]]
+    # the network misses "the block" but sees a green one: no wooden block is taken for it (nothing is found)
+    assert grounder.ground_scored(frame, "grab the block", Answers({"the green block": (2, 2),
+                                                                     "the wooden block": (8, 10)})).empty
+    assert grounder.ground_scored(frame, "the red block", Answers({"the wooden block": (8, 10)})).empty

@@ -40,7 +40,7 @@ from ogrg_robot.model.config import OGRGConfig
 from ogrg_robot.model.inference_config import DEFAULT_INFERENCE, InferenceConfig
 from ogrg_robot.model.preprocess import FrameTensors, prepare_frame, tokenize, unletterbox
 from ogrg_robot.model.regions import Region, fit_scores, objects_in, pick_references, placed, table_height
-from ogrg_robot.model.routes import Route, candidate_texts, noun_texts, route
+from ogrg_robot.model.routes import Route, candidate_texts, noun_texts, plain_texts, route, widened_route
 from ogrg_robot.perception import Grounding
 
 MIN_REGION_SHARE = 2.5e-4  # of the frame: a smaller region of the noun's mask is a speck, not a candidate
@@ -166,6 +166,18 @@ class OGRGGrounder:
         if self.check_instruction is not None:
             self.check_instruction(instruction)
         way = route(instruction, self.relations)
+        found = self._ground_route(frame, way, scores)
+        wider = widened_route(way) if found.empty else None  # "the block" where only wooden blocks are
+        if wider is None or way.query is None or self._any_seen(frame, plain_texts(way.query.noun), scores):
+            return found
+        return self._ground_route(frame, wider, scores)
+
+    def _any_seen(self, frame: RGBDFrame, texts: tuple[str, ...], scores: Scorer) -> bool:
+        """Whether the network finds more than a speck for any of ``texts``."""
+        return any(int((m >= self.mask_threshold).sum()) >= MIN_REGION_SHARE * m.size
+                   for m in asked(frame, list(texts), scores))
+
+    def _ground_route(self, frame: RGBDFrame, way: Route, scores: Scorer) -> Grounding:
         if way.query is not None and way.kind != "text":
             found = self._ground_geometric(frame, way, scores)
             if found is not None:

@@ -116,6 +116,28 @@ def candidate_texts(query: Query) -> tuple[str, ...]:
     return texts
 
 
+def widened_route(way: Route) -> Route | None:
+    """``way`` with its noun read wider, as the reference reads it where nothing matches the noun itself: "the
+    block" with only wooden blocks on the table is the wooden block. None when the noun has no one wider category
+    that names a catalog object."""
+    if way.query is None:
+        return None
+    noun = way.query.noun
+    wider = [dataclasses.replace(noun, category=c) for c in spatial.widened_categories(noun)]
+    wider = [n for n in wider if any(n.matches(obj.name) for obj in catalog.CATALOG)]
+    if len(wider) != 1:
+        return None
+    query = dataclasses.replace(way.query, noun=wider[0])
+    return Route(way.kind, query.text(), query)
+
+
+def plain_texts(noun: Noun) -> tuple[str, ...]:
+    """The network's words for each object the noun itself names, by colour ("the block": "the red block", "the
+    green block", ...): asked before the noun is read wider, so that a plain block the network saw by its colour
+    is never taken for the wooden one."""
+    return tuple(dict.fromkeys(f"the {obj.colour} {obj.category}" for obj in catalog.CATALOG if noun.matches(obj.name)))
+
+
 def _needs_categories(noun: Noun) -> bool:
     """A noun the network never saw as said: it is asked for each of its categories instead."""
     return len(noun_texts(noun)) > 1 or noun.group is not None or (noun.category is None and noun.shape is None)
