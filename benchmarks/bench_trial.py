@@ -3,6 +3,7 @@
 Run: python benchmarks/bench_trial.py [--trials 10] [--grounder oracle|model] [--grasp geometric|mgn]
                                      [--views flips|mirror|none] [--region-rule mean|mass]
                                      [--relations geometric|network] [--mgn-pick checked|argmax]
+                                     [--backend torch|onnx]
 Uses the cases of `ogrg eval --protocol mixed` (seed 1000) and stops each trial after the lift
 check, as the evaluation does. "execute" is simulated time stepped as fast as the CPU allows,
 not robot time. Prints medians and 90th percentiles; nothing is asserted. This machine's speed
@@ -28,6 +29,7 @@ def main() -> None:
     parser.add_argument("--region-rule", default="mean", help="the mask region kept: mean (default) or mass")
     parser.add_argument("--relations", default=None, help="Rel instructions: geometric (default) or network")
     parser.add_argument("--mgn-pick", default="checked", help="checked (default) or argmax")
+    parser.add_argument("--backend", default="torch", help="what runs the networks: torch (default) or onnx")
     args = parser.parse_args()
 
     import torch
@@ -41,7 +43,7 @@ def main() -> None:
     from ogrg_robot.rig import PANDA_HOME_Q
 
     inference = InferenceConfig(views=args.views, relations=args.relations, region_rule=args.region_rule,
-                                mgn_pick=args.mgn_pick)
+                                mgn_pick=args.mgn_pick, backend=args.backend)
     ceiling_before = matmul_gflops()
     rig = open_eval_rig()
     world = rig.world
