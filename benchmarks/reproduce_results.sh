@@ -23,6 +23,9 @@ $OGRG collect --out runs/data/train-spatial-2 --scenes 5000 --seed 5 --grasps-pe
   --instructions-per-kind 2 --workers 2
 $OGRG collect --out runs/data/train-grasps --scenes 700 --seed 3 --grasps-per-scene 4 --protocol-share 0.5 --workers 2
 $OGRG collect --out runs/data/test-spatial --scenes 300 --seed 4 --grasps-per-scene 0 --protocol-share 0.5
+#    test-spatial-families: the same seed on tables of texture families that training never draws (#22)
+$OGRG collect --out runs/data/test-spatial-families --scenes 300 --seed 4 --grasps-per-scene 0 --protocol-share 0.5 \
+  --backgrounds heldout-families
 #    val-spatial:   200 more scenes drawn like test-spatial, for choices made after training (mask threshold, stage)
 $OGRG collect --out runs/data/val-spatial --scenes 200 --seed 9 --grasps-per-scene 0 --protocol-share 0.5
 $OGRG collect --out runs/data/test --scenes 150 --seed 1 --grasps-per-scene 0
@@ -136,6 +139,7 @@ cp runs/train/tiny-rgs/ogrg-rgs.json ogrg_robot/weights/ogrg-tiny-rgs.json
 G="$OGRG eval --protocol grounding --scenes runs/data/test-spatial"
 # the shipped model (geometric relations, four flipped views, threshold 0.4, the surest region), each step changed
 $G --json runs/eval-grounding-shipped-geometric.json
+$OGRG eval --protocol grounding --scenes runs/data/test-spatial-families --json runs/eval-grounding-families.json
 $G --region-rule mass --json runs/eval-grounding-geo-mass.json
 $G --views mirror --json runs/eval-grounding-geo-mirror.json
 $G --views none --json runs/eval-grounding-geo-none.json
