@@ -12,20 +12,21 @@ cd "$(dirname "$0")/.."
 OGRG=${OGRG:-.venv/bin/ogrg}
 export HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1 OMP_WAIT_POLICY=PASSIVE
 STEPS=${STEPS:-3000}
-WORLD_SCENES=${WORLD_SCENES:-3000}  # one session: WORLD_SCENES=900 RAND_SCENES=0 GRASP_SCENES=400 STEPS=1500
+WORLD_SCENES=${WORLD_SCENES:-3000}  # run once as WORLD_SCENES=700 RAND_SCENES=0 GRASP_SCENES=400 STEPS=1500
 RAND_SCENES=${RAND_SCENES:-2000}    # 0 leaves out the randomized primitive scenes
 GRASP_SCENES=${GRASP_SCENES:-700}   # the clean grasp scenes (seed 3)
 W=ogrg_robot/weights
 
-$OGRG collect --out runs/data/train-world-v3 --scenes "$WORLD_SCENES" --seed 22 --grasps-per-scene 3 --protocol-share 0.5 \
-  --instructions-per-kind 2 --domain training --objects all --paraphrases --workers 2
+$OGRG collect --out runs/data/train-world-v3 --scenes "$WORLD_SCENES" --seed 22 --grasps-per-scene 3 \
+  --protocol-share 0.5 --instructions-per-kind 2 --domain training --objects all --paraphrases --workers 2
 rand=()
 if [ "$RAND_SCENES" -gt 0 ]; then
   $OGRG collect --out runs/data/train-rand-21 --scenes "$RAND_SCENES" --seed 21 --grasps-per-scene 3 \
     --protocol-share 0.5 --instructions-per-kind 2 --domain training --workers 2
   rand=(--data runs/data/train-rand-21)
 fi
-$OGRG collect --out runs/data/train-grasps-v2 --scenes "$GRASP_SCENES" --seed 3 --grasps-per-scene 4 --protocol-share 0.5 --workers 2
+$OGRG collect --out runs/data/train-grasps-v2 --scenes "$GRASP_SCENES" --seed 3 --grasps-per-scene 4 \
+  --protocol-share 0.5 --workers 2
 
 mkdir -p runs/export runs/val
 resume=$([ -f runs/train/v3-rga/checkpoint/trainer_state.json ] && echo --resume || true)

@@ -166,8 +166,7 @@ def eval_grasp(make_services: MakeServices, protocol: str = "paper", cases: int 
 
         if domain not in RANGES:
             raise OgrgError(f"unknown --domain '{domain}'; choose clean, {', '.join(RANGES)}")
-    check_unseen_backgrounds(unseen_backgrounds)
-    if unseen_backgrounds != "seeds" and protocol != "paper":
+    if unseen_backgrounds != "seeds" and protocol != "paper":  # (paper_case checks the name)
         raise OgrgError(f"--unseen-backgrounds {unseen_backgrounds} is for the paper protocol (the {protocol} "
                         "protocol has no unseen cells)")
     all_cases = paper_cases(cases, seed, unseen_backgrounds) if protocol == "paper" else mixed_cases(cases, seed)

@@ -39,7 +39,15 @@ from ogrg_robot.language.query import Between, Relation
 from ogrg_robot.model.config import OGRGConfig
 from ogrg_robot.model.inference_config import DEFAULT_INFERENCE, InferenceConfig
 from ogrg_robot.model.preprocess import FrameTensors, prepare_frame, tokenize, unletterbox
-from ogrg_robot.model.regions import Region, fit_scores, objects_in, pick_references, placed, table_height
+from ogrg_robot.model.regions import (
+    Region,
+    fit_scores,
+    objects_in,
+    pick_references,
+    placed,
+    same_object,
+    table_height,
+)
 from ogrg_robot.model.routes import Route, candidate_texts, noun_texts, plain_texts, route, widened_route
 from ogrg_robot.perception import Grounding
 
@@ -262,8 +270,7 @@ class OGRGGrounder:
                     parts = [] if p is None else [Region(region, score, (float(p[0]), float(p[1])),
                                                          float(score[region].mean()))]
                 for part in parts:
-                    same = next((i for i, c in enumerate(found)
-                                 if 2 * (c.mask & part.mask).sum() >= min(c.mask.sum(), part.mask.sum())), None)
+                    same = next((i for i, c in enumerate(found) if same_object(c, part)), None)
                     if same is None:
                         found.append(part)
                     elif part.surety > found[same].surety:

@@ -178,7 +178,7 @@ def pick_references(where: Between, found: list[list[Region]], frame: RGBDFrame,
         return found[0] if len(found[0]) == 2 else None
     picked: list[Region] = []
     for noun, place, regions in ((where.first, where.first_at, found[0]), (where.second, where.second_at, found[1])):
-        others = [r for r in regions if not any(_same(r, p) for p in picked)]  # "the one on the right": another
+        others = [r for r in regions if not any(same_object(r, p) for p in picked)]  # "the one on the right": another
         best = _placed_region(Query(noun, place), others, frame, table_z)
         if best is None:
             return None
@@ -186,7 +186,7 @@ def pick_references(where: Between, found: list[list[Region]], frame: RGBDFrame,
     return picked
 
 
-def _same(a: Region, b: Region) -> bool:
+def same_object(a: Region, b: Region) -> bool:
     """Two regions cover one object (most of the smaller lies in the other)."""
     return 2 * int((a.mask & b.mask).sum()) >= min(int(a.mask.sum()), int(b.mask.sum()))
 

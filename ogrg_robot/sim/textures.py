@@ -103,12 +103,12 @@ def texture_path(index: int) -> Path:
 def _muted(rng: np.random.Generator, like: np.ndarray | None = None) -> np.ndarray:
     """A low-saturation, mid-brightness colour; ``like`` gives a related second colour."""
     if like is None:
-        h, s, v = rng.uniform(0, 1), rng.uniform(0.05, 0.3), rng.uniform(0.45, 0.8)
+        h, s, v = rng.uniform(0, 1), rng.uniform(0.05, MUTED_SATURATION_MAX), rng.uniform(0.45, 0.8)
     else:
         h0, s0, v0 = colorsys.rgb_to_hsv(*like)
         h = (h0 + rng.uniform(-0.08, 0.08)) % 1.0
-        s = float(np.clip(s0 + rng.uniform(-0.1, 0.1), 0.03, 0.3))
-        v = float(np.clip(v0 + rng.choice([-1, 1]) * rng.uniform(0.12, 0.25), 0.35, 0.85))
+        s = float(np.clip(s0 + rng.uniform(-0.1, 0.1), 0.03, MUTED_SATURATION_MAX))
+        v = float(np.clip(v0 + rng.choice([-1, 1]) * rng.uniform(0.12, 0.25), *MUTED_VALUE))
     return np.array(colorsys.hsv_to_rgb(h, s, v))
 
 
