@@ -29,6 +29,10 @@ SURFACE_M = 0.006  # points this close behind a pixel's nearest one are the same
 # A median over this many pixels smooths the re-drawn depth (stereo noise cost 15 points of grasp success;
 # chosen on validation cases, docs/experiments.md).
 MEDIAN_PX = 5
+# The same size of median on the camera's own depth image first, where neighbouring pixels are one surface: a
+# tilted or far camera's noise (6-10 mm at 1 m for a D435) otherwise scatters points of an object's top past its
+# edge, and the nearest-point rule draws them as a fringe of object around it (docs/experiments.md).
+CAMERA_MEDIAN_PX = 5
 
 
 @dataclass(frozen=True)
@@ -64,8 +68,9 @@ def reproject(frame: RGBDFrame, T_base_view: np.ndarray, view: CameraIntrinsics,
     from scipy import ndimage
 
     k = frame.intrinsics
-    vs, us = np.nonzero(np.isfinite(frame.depth) & (frame.depth > 0))
-    z = frame.depth[vs, us].astype(np.float64)
+    camera_depth = median_valid(frame.depth, CAMERA_MEDIAN_PX)
+    vs, us = np.nonzero(np.isfinite(camera_depth) & (camera_depth > 0))
+    z = camera_depth[vs, us].astype(np.float64)
     x, y = (us - k.cx) / k.fx * z, (vs - k.cy) / k.fy * z
     T_view_camera = np.linalg.inv(T_base_view) @ np.asarray(frame.T_base_camera, dtype=float)
     # The rotation written out, not as a matrix product: BLAS threads in worker processes sharing two cores
@@ -123,6 +128,24 @@ def reproject(frame: RGBDFrame, T_base_view: np.ndarray, view: CameraIntrinsics,
         depth = ndimage.median_filter(depth, size=MEDIAN_PX, mode="nearest").astype(np.float32)
     return replace(frame, rgb=rgb, depth=depth, intrinsics=view, T_base_camera=np.array(T_base_view, dtype=float),
                    segmentation=segmentation)
+
+
+def median_valid(depth: np.ndarray, size: int) -> np.ndarray:
+    """A ``size`` x ``size`` median of ``depth`` over its valid pixels; pixels without a reading stay without one.
+
+    Each missing reading stands in as its nearest valid neighbour for the median's sake, so that a hole next to an
+    edge neither moves the edge nor pulls the surface beside it."""
+    from scipy import ndimage
+
+    valid = np.isfinite(depth) & (depth > 0)
+    if size <= 1 or not valid.any():
+        return depth
+    filled = depth
+    if not valid.all():
+        _, (iy, ix) = ndimage.distance_transform_edt(~valid, return_indices=True)
+        filled = depth[iy, ix]
+    smoothed = ndimage.median_filter(filled, size=size, mode="nearest")
+    return np.where(valid, smoothed, depth).astype(depth.dtype)
 
 
 def _table_depth(T_base_view: np.ndarray, view: CameraIntrinsics, table_z: float) -> np.ndarray:

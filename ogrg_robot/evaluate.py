@@ -73,9 +73,12 @@ class GraspReport:
         return table
 
     def to_json(self) -> str:
+        # Each case's outcome and failure reason too, so a reader can count why cases failed.
+        cases = [{"setting": r.setting, "instruction": r.instruction, "grounded": r.grounding_correct,
+                  "lifted": r.grasp_success, "failure": r.failure_reason} for r in self.results]
         return json.dumps({"protocol": self.protocol, "method": self.method, "settings": self.rates(),
-                           "overall_grasp_success": self.overall(), "overall_grounding": self.overall_grounding()},
-                          indent=2)
+                           "overall_grasp_success": self.overall(), "overall_grounding": self.overall_grounding(),
+                           "cases": cases}, indent=2)
 
     def overall(self) -> float:
         return 100.0 * float(np.mean([r.grasp_success for r in self.results])) if self.results else 0.0
@@ -247,6 +250,9 @@ def run_cases(seed: int, cases: list[Case], rig: SimRig, services: Services,
         except TrialAborted as exc:  # the simulated arm was blocked: a failed attempt, not a crash
             results[case.index] = CaseResult(case.setting, instruction.text, exc.outcome.grounding_correct,
                                              False, str(exc))
+            continue
+        except OgrgError as exc:  # this case only (the oracle's target hidden from a tilted camera): failed, says why
+            results[case.index] = CaseResult(case.setting, instruction.text, False, False, str(exc))
             continue
         results[case.index] = CaseResult(case.setting, instruction.text, outcome.grounding_correct,
                                          bool(outcome.grasp_success), outcome.failure_reason)

@@ -17,7 +17,7 @@ from ogrg_robot.canonical import CanonicalView
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.rig import load_config, open_rig
 from ogrg_robot.sim import scenes
-from ogrg_robot.sim.camera import look_at_pose
+from ogrg_robot.sim.camera import intrinsics_from_fov, look_at_pose
 
 ROOT = Path(__file__).resolve().parents[1]
 TILT_30 = (0.55, 0.375, 0.6495)  # 0.75 m from the workspace centre, 30 degrees from vertical, to the robot's left
@@ -176,3 +176,41 @@ def test_the_redrawn_depth_is_less_noisy_than_the_cameras(tmp_path):
         spread[name] = float(np.std((frame.depth - _plane_depth(frame.T_base_camera, frame.intrinsics))[patch]))
     assert spread["camera"] == pytest.approx(0.002, rel=0.2)
     assert spread["redrawn"] < 0.5 * spread["camera"], spread
+
+
+def test_the_camera_median_keeps_holes_and_edges_and_takes_off_noise():
+    from ogrg_robot.canonical import median_valid
+
+    rng = np.random.default_rng(0)
+    depth = np.full((60, 80), 1.0)
+    depth[:, 40:] = 0.9  # a step: an object's top 10 cm nearer than the table
+    noisy = depth + rng.normal(0.0, 0.008, depth.shape)
+    noisy[:, 39] = np.nan  # no reading along the edge, as a stereo camera gives
+    noisy[10:14, 10:14] = np.nan
+    smoothed = median_valid(noisy.astype(np.float32), 5)
+    assert np.array_equal(np.isnan(smoothed), np.isnan(noisy))  # nothing invented, nothing lost
+    assert np.all(np.abs(smoothed[5:-5, 36:39] - 1.0) < 0.03) and np.all(np.abs(smoothed[5:-5, 40:43] - 0.9) < 0.03)
+    flat = (slice(20, 50), slice(5, 30))
+    assert np.std(smoothed[flat]) < 0.5 * np.std(noisy[flat])
+
+
+def test_a_far_tilted_noisy_camera_does_not_grow_the_objects_outlines(tmp_path):
+    """Far from a tilted camera a D435's noise is 6-10 mm: re-drawn, the objects keep their outlines (the pixels
+    standing over the table are those of the same frame without noise, within a tenth)."""
+    rig = open_rig(load_config("sim"), scene=scenes.demo_scene())
+    try:
+        rig.camera.T_base_camera = look_at_pose((0.55, 0.6, 0.82), (0.55, 0.0, 0.0))  # 1.0 m away, 37 degrees
+        rig.camera.set_intrinsics(intrinsics_from_fov(640, 480, 48.0))
+        clean = rig.camera.capture()
+        rig.camera.depth_model, rig.camera.depth_noise_std = "stereo", 0.005
+        noisy = rig.camera.capture()
+    finally:
+        rig.close()
+    view = CanonicalView.look_down()
+    standing = {name: int(np.count_nonzero(_height_above_table(view.apply(frame)) > 0.01))
+                for name, frame in (("clean", clean), ("noisy", noisy))}
+    assert abs(standing["noisy"] - standing["clean"]) < 0.1 * standing["clean"], standing
+
+
+def _height_above_table(frame) -> np.ndarray:
+    return _plane_depth(frame.T_base_camera, frame.intrinsics) - frame.depth  # look-down view: depth = height

@@ -201,6 +201,8 @@ def test_grasp_report_rates():
     assert report.overall() == pytest.approx(50.0)
     assert json.loads(report.to_json())["overall_grasp_success"] == pytest.approx(50.0)
     assert json.loads(report.to_json())["overall_grounding"] == pytest.approx(100.0 * 4 / 6)
+    cases = json.loads(report.to_json())["cases"]
+    assert [c["failure"] for c in cases].count("wrong object") == 2 and cases[3]["lifted"] is False
 
 
 @pytest.mark.slow
@@ -408,3 +410,34 @@ def test_scenes_of_the_shifted_domain_are_refused_by_training(tmp_path):
     config = resolve_config("tiny", "rga")
     with pytest.raises(OgrgError, match="shifted domain, which is for evaluation only"):
         GroundingDataset(tmp_path, config, load_tokenizer(config.text))
+
+
+def _hidden_target_services(rig):
+    """The oracle and the geometric grasp, with a grounder that cannot see the first case's target."""
+    from ogrg_robot import services
+    from ogrg_robot.errors import OgrgError
+
+    built = services.build_services(rig, services.Choice("oracle", "geometric", "rga"))
+    seen = built.grounder.ground
+    calls = []
+
+    def ground(frame, instruction):
+        calls.append(instruction)
+        if len(calls) == 1:
+            raise OgrgError("the cup that 'pass the cup' names (instance 3) is not visible in the camera frame")
+        return seen(frame, instruction)
+
+    built.grounder.ground = ground
+    return built
+
+
+def test_a_case_whose_target_the_camera_cannot_see_fails_and_the_evaluation_goes_on():
+    from ogrg_robot.evaluate import eval_grasp
+
+    report = eval_grasp(_hidden_target_services, protocol="paper", cases=3, seed=3, progress=False)
+    assert len(report.results) == 3
+    first = report.results[0]
+    assert (first.grounding_correct, first.grasp_success) == (False, False)
+    assert "is not visible in the camera frame" in first.failure_reason
+    assert all(r.grounding_correct for r in report.results[1:])  # the cases after it ran as usual
+    assert json.loads(report.to_json())["cases"][0]["failure"] == first.failure_reason

@@ -149,8 +149,10 @@ def _frame_hash(f) -> str:
 
 # Taken with the code before the object factors existed (commit 99c3629): the default draws, the clean demo
 # frame and collected scenes must stay exactly these, or every published figure would move.
+# collect_training: the re-drawn frames of the commit that added canonical.CAMERA_MEDIAN_PX (before it:
+# 2e1d53d5aebf08a9); the object factors leave it as it is.
 BEFORE = {"training": "1e7029e7e2ced137", "shifted": "a5838b93f5137afb", "demo_frame": "914acdcc99c01ba0",
-          "collect_clean": "52a94ccdec2dea1a", "collect_training": "2e1d53d5aebf08a9"}
+          "collect_clean": "52a94ccdec2dea1a", "collect_training": "da326f60883b5d4e"}
 
 
 def test_the_default_draws_and_the_clean_scene_are_what_they_were_before_the_object_factors():
