@@ -98,7 +98,8 @@ def evaluate(
         help="Grasp protocols: processes, one simulated rig each (default: 2, or 1 on a one-core machine). They run "
              "the same cases; with a network a few can end differently, as its float sums change with the threads "
              "each process gets.")] = None,
-    json_out: Annotated[Path | None, typer.Option("--json", help="Also write the results as JSON.")] = None,
+    json_out: Annotated[Path | None, typer.Option(
+        "--json", help="Also write the results as JSON (grasp protocols: each case, its outcome and failure).")] = None,
     rig: Annotated[str, typer.Option(
         help="Grasp protocols: 'sim' (the built-in simulated rig) or a simulated rig's file, e.g. "
              "rigs/sim-tilted.toml (its camera pose, image and depth noise).")] = "sim",
