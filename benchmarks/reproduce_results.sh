@@ -193,10 +193,20 @@ $OGRG eval --protocol mixed --cases 60 --grasp rgs --views mirror --workers 2 --
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --workers 2 --json runs/eval-mixed-mgn-geometric.json
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --relations network --workers 2 --json runs/eval-mixed-mgn-checked.json
 $OGRG eval --protocol mixed --cases 60 --grounder model --grasp mgn --relations network --workers 2 --region-rule mass --json runs/eval-mixed-mgn-mass.json
+# the randomized world (#18): the shifted-camera tables, one column per model, then the whole shifted domain at
+# 1600 cases; and the grasp table at 1600 cases per cell with held-out-family tables (#22), both inferences
+MODEL=v1 bash benchmarks/shifted_camera.sh
+MODEL=shipped bash benchmarks/shifted_camera.sh
+$PY benchmarks/shift_table.py
+$OGRG eval --protocol paper --cases 1600 --seed 4242 --domain shifted --backend onnx --workers 2 \
+  --json runs/eval-paper-shifted-1600.json
+bash benchmarks/paper_tables_1600.sh
 # speed (the speed table of docs/results.md; this machine's speed varies between runs, so run them alternately to compare)
 $PY benchmarks/bench_model.py --frames 60
 $PY benchmarks/bench_model.py --frames 60 --views none
 $PY benchmarks/bench_model.py --presets paper
+OMP_WAIT_POLICY=PASSIVE $PY benchmarks/bench_model.py --backend onnx
+OMP_WAIT_POLICY=PASSIVE $PY benchmarks/bench_model.py --presets paper --views none --mgn-pick argmax --frames 24 --backend onnx
 for relations in geometric network; do
   $PY benchmarks/bench_trial.py --grounder model --grasp mgn --trials 30 --relations $relations
 done
