@@ -201,6 +201,13 @@ $PY benchmarks/shift_table.py
 $OGRG eval --protocol paper --cases 1600 --seed 4242 --domain shifted --backend onnx --workers 2 \
   --json runs/eval-paper-shifted-1600.json
 bash benchmarks/paper_tables_1600.sh
+# language as people speak it (#19): every phrasing set with the shipped inference; the newest held-out set with
+# the paper's inference too
+for set in phrasings phrasings-dev2 phrasings-dev3 phrasings-dev4 phrasings-test phrasings-test2 phrasings-test3 phrasings-test4; do
+  $OGRG eval --protocol phrasings --scenes ogrg_robot/data/$set.json --workers 2 --json runs/eval-$set.json
+done
+$OGRG eval --protocol phrasings --scenes ogrg_robot/data/phrasings-test4.json --inference paper --backend onnx \
+  --workers 2 --json runs/eval-phrasings-test4-paper.json
 # speed (the speed table of docs/results.md; this machine's speed varies between runs, so run them alternately to compare)
 $PY benchmarks/bench_model.py --frames 60
 $PY benchmarks/bench_model.py --frames 60 --views none
