@@ -13,6 +13,7 @@ A grasp counts only when the named instance is lifted.
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,6 +81,14 @@ class GraspReport:
                            "overall_grasp_success": self.overall(), "overall_grounding": self.overall_grounding(),
                            "cases": cases}, indent=2)
 
+    def failures(self) -> list[tuple[str, int, int]]:
+        """(failure kind, cases grounded right, cases on the wrong object) of the cases not lifted, most first."""
+        counts: dict[str, list[int]] = {}
+        for r in self.results:
+            if not r.grasp_success:
+                counts.setdefault(failure_kind(r.failure_reason), [0, 0])[0 if r.grounding_correct else 1] += 1
+        return sorted(((kind, right, wrong) for kind, (right, wrong) in counts.items()), key=lambda f: -f[1] - f[2])
+
     def overall(self) -> float:
         return 100.0 * float(np.mean([r.grasp_success for r in self.results])) if self.results else 0.0
 
@@ -92,6 +101,16 @@ class GraspReport:
             lines.append(f"{setting:<22}{row['n']:>6}{row['grounding']:>14.2f}{row['grasp_success']:>18.2f}")
         lines.append(f"{'all':<22}{len(self.results):>6}{self.overall_grounding():>14.2f}{self.overall():>18.2f}")
         return "\n".join(lines)
+
+
+def failure_kind(reason: str | None) -> str:
+    """A failure reason without its numbers, so that like failures count together."""
+    if not reason:
+        return "the named object was not lifted"
+    if "blocked (collision)" in reason:  # the simulated arm's two messages: which move it was
+        move = re.search(r"of '([^']+)'", reason)
+        return f"the arm was blocked in '{move.group(1)}'" if move else "the arm was blocked"
+    return re.sub(r"\d+(\.\d+)?", "#", reason)
 
 
 UNSEEN_BACKGROUNDS = ("seeds", "families")  # `ogrg eval --unseen-backgrounds`: see paper_case

@@ -203,6 +203,23 @@ def test_grasp_report_rates():
     assert json.loads(report.to_json())["overall_grounding"] == pytest.approx(100.0 * 4 / 6)
     cases = json.loads(report.to_json())["cases"]
     assert [c["failure"] for c in cases].count("wrong object") == 2 and cases[3]["lifted"] is False
+    assert report.failures() == [("wrong object", 0, 2), ("dropped", 1, 0)]
+
+
+def test_like_failures_count_together_whatever_their_numbers():
+    from ogrg_robot.evaluate import failure_kind
+
+    lag = ("joint 6 lags its target by 0.034 rad at t=0.23 s of 'descend': the arm is blocked (collision); move it "
+           "clear and plan again")
+    short = ("the arm did not reach the end of 'descend' (joint 2 is 0.015 rad short): it is blocked (collision); "
+             "move it clear and plan again")
+    assert failure_kind(lag) == failure_kind(short) == "the arm was blocked in 'descend'"
+    assert failure_kind("no safe plan: joint 4 at 2.91 rad") == failure_kind("no safe plan: joint 4 at 2.87 rad")
+    assert failure_kind(None) == "the named object was not lifted"
+    results = [CaseResult("s", "x", True, False, lag), CaseResult("s", "x", False, False, short),
+               CaseResult("s", "x", True, False, None), CaseResult("s", "x", True, True, None)]
+    assert GraspReport("paper", "m", results).failures() == [("the arm was blocked in 'descend'", 1, 1),
+                                                              ("the named object was not lifted", 1, 0)]
 
 
 @pytest.mark.slow

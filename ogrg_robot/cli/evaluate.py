@@ -227,6 +227,11 @@ def _eval_grasp(request: EvalRequest) -> int:
                            factors=factors, unseen_backgrounds=request.unseen_backgrounds)
     typer.echo(f"method: {report.method}")
     typer.echo(report.table())
+    failures = report.failures()
+    if failures:
+        typer.echo("not lifted, by reason (cases: grounded right + on the wrong object):")
+        for kind, right, wrong in failures[:8]:
+            typer.echo(f"  {right + wrong:>5} ({right} + {wrong})  {kind}")
     if request.json_out:
         request.json_out.write_text(report.to_json())
     return 0
