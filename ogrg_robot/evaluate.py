@@ -235,6 +235,7 @@ def run_cases(seed: int, cases: list[Case], rig: SimRig, services: Services,
                factors: Factors | None = None) -> tuple[str, dict[int, CaseResult]]:
     """(method name, {case index: result}) for ``cases`` on ``rig`` (skipped ones are left out); ``domain``,
     ``factors``: as ``eval_grasp``'s."""
+    from ogrg_robot.grounders.oracle import TargetHidden
     from ogrg_robot.loop import TrialAborted, method_name, run_trial
     from ogrg_robot.rig import PANDA_HOME_Q
 
@@ -270,7 +271,7 @@ def run_cases(seed: int, cases: list[Case], rig: SimRig, services: Services,
             results[case.index] = CaseResult(case.setting, instruction.text, exc.outcome.grounding_correct,
                                              False, str(exc))
             continue
-        except OgrgError as exc:  # this case only (the oracle's target hidden from a tilted camera): failed, says why
+        except TargetHidden as exc:  # the oracle's target hidden from this case's camera: a failed case, not a crash
             results[case.index] = CaseResult(case.setting, instruction.text, False, False, str(exc))
             continue
         results[case.index] = CaseResult(case.setting, instruction.text, outcome.grounding_correct,

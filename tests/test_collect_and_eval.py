@@ -432,7 +432,7 @@ def test_scenes_of_the_shifted_domain_are_refused_by_training(tmp_path):
 def _hidden_target_services(rig):
     """The oracle and the geometric grasp, with a grounder that cannot see the first case's target."""
     from ogrg_robot import services
-    from ogrg_robot.errors import OgrgError
+    from ogrg_robot.grounders.oracle import TargetHidden
 
     built = services.build_services(rig, services.Choice("oracle", "geometric", "rga"))
     seen = built.grounder.ground
@@ -441,7 +441,7 @@ def _hidden_target_services(rig):
     def ground(frame, instruction):
         calls.append(instruction)
         if len(calls) == 1:
-            raise OgrgError("the cup that 'pass the cup' names (instance 3) is not visible in the camera frame")
+            raise TargetHidden("the cup that 'pass the cup' names (instance 3) is not visible in the camera frame")
         return seen(frame, instruction)
 
     built.grounder.ground = ground

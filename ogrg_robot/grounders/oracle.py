@@ -14,6 +14,10 @@ from ogrg_robot.perception import Grounding, SceneTruth
 from ogrg_robot.sim import catalog
 
 
+class TargetHidden(OgrgError):
+    """The named object is in the scene but not in the camera's frame (a tilted camera's shadow, the image's edge)."""
+
+
 class OracleGrounder:
     name = "oracle"
 
@@ -30,7 +34,7 @@ class OracleGrounder:
         mask = frame.segmentation == target
         if not mask.any():
             obj = next(o for o in objects if o.instance_id == target)
-            raise OgrgError(f"the {catalog.get(obj.name).category} that '{instruction}' names (instance {target}) "
+            raise TargetHidden(f"the {catalog.get(obj.name).category} that '{instruction}' names (instance {target}) "
                             "is not visible in the camera frame; check the camera pose or the scene")
         self.last_target = target
         return Grounding(mask=mask, score=mask.astype("float32"))
