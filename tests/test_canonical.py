@@ -194,7 +194,7 @@ def test_the_camera_median_keeps_holes_and_edges_and_takes_off_noise():
     assert np.std(smoothed[flat]) < 0.5 * np.std(noisy[flat])
 
 
-def test_a_far_tilted_noisy_camera_does_not_grow_the_objects_outlines(tmp_path):
+def test_a_far_tilted_noisy_camera_does_not_grow_the_objects_outlines():
     """Far from a tilted camera a D435's noise is 6-10 mm: re-drawn, the objects keep their outlines (the pixels
     standing over the table are those of the same frame without noise, within a tenth)."""
     rig = open_rig(load_config("sim"), scene=scenes.demo_scene())
