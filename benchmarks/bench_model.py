@@ -10,8 +10,8 @@ grounder network's ``forward`` and the MGN's ``affordance`` time the network for
 A breakdown of the same pass (explicit timers around the steps) and a cProfile pass over the same frames
 (top cumulative ogrg_robot entries) show where the rest goes.
 
-    python benchmarks/bench_model.py [--frames 30] [--presets tiny [paper]] [--threads 2] [--views flips|mirror|none]
-                                     [--mgn-pick checked|argmax] [--seed 0] [--profile-top 25] [--backend torch|onnx]
+    python benchmarks/bench_model.py [--frames 30] [--presets tiny [paper]] [--threads 2] [--inference shipped|paper]
+                                     [--views flips|mirror|none] [--mgn-pick checked|argmax] [--seed 0] [--profile-top 25] [--backend torch|onnx]
 
 ``tiny`` is the shipped model. ``paper`` has no shipped weights: it runs random weights at its own 416 px (speed
 does not depend on them), and its grasp step gets the named object's true mask, as a trained model would give.
@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import dataclasses
 import functools
 import io
 import os
@@ -182,6 +183,7 @@ def random_services(name: str, rig: Any, inference: Any, backend: str = "torch")
     from ogrg_robot.model.views import with_views
 
     config = preset_config(name, "rga")
+    torch.manual_seed(0)  # the same random weights each run: ONNX Runtime's export cache (by weights) is reused
     model = build_ogrg_random(config)
     table_z = rig.config.workspace.table_z
     grounder = with_views(OGRGGrounder(model, load_tokenizer(config.text), config, check_instruction=language.parse,
@@ -328,24 +330,30 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=2, help="frames run untimed first")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0, help="seeds the random scenes and their instructions")
-    parser.add_argument("--views", default=None, help="the grounder's test-time views: flips (shipped), mirror, none")
-    parser.add_argument("--mgn-pick", default="checked", help="checked (shipped) or argmax (the paper's)")
+    parser.add_argument("--inference", default="shipped", help="a named inference setting: shipped, or paper (one "
+                        "view, the network grounds the whole Rel instruction, every mask region, the MGN's argmax)")
+    parser.add_argument("--views", default=None, help="overrides the setting's test-time views: flips, mirror, none")
+    parser.add_argument("--mgn-pick", default=None, help="overrides the setting's pick: checked or argmax")
     parser.add_argument("--checkpoint", type=Path, default=None, help="a grounder checkpoint in place of the shipped")
     parser.add_argument("--mgn-checkpoint", type=Path, default=None, help="an MGN checkpoint in place of the shipped")
-    parser.add_argument("--backend", default="torch", help="runs the networks: torch (eager PyTorch, shipped) or "
-                        "onnx (ONNX Runtime, the [onnx] extra)")
+    parser.add_argument("--backend", default="torch", help="runs the networks: torch (eager PyTorch, shipped), "
+                        "torch-bf16 (PyTorch under bfloat16 autocast) or onnx (ONNX Runtime, the [onnx] extra)")
     parser.add_argument("--profile-top", type=int, default=25, help="cProfile entries to print (0: no profile pass)")
     args = parser.parse_args()
     from ogrg_robot.errors import OgrgError
     from ogrg_robot.model.config import PRESETS
-    from ogrg_robot.model.inference_config import InferenceConfig
+    from ogrg_robot.model.inference_config import BACKENDS, named_inference
 
     try:
-        inference = InferenceConfig(views=args.views, mgn_pick=args.mgn_pick)
+        inference = named_inference(args.inference)
+        if args.views is not None:
+            inference = dataclasses.replace(inference, views=args.views)
+        if args.mgn_pick is not None:
+            inference = dataclasses.replace(inference, mgn_pick=args.mgn_pick)
     except OgrgError as exc:
         parser.exit(2, f"error: {exc}\n")
-    if args.backend not in ("torch", "onnx"):
-        parser.exit(2, f"error: unknown --backend '{args.backend}'; choose torch or onnx\n")
+    if args.backend not in BACKENDS:
+        parser.exit(2, f"error: unknown --backend '{args.backend}'; choose one of {', '.join(BACKENDS)}\n")
     for name in args.presets:
         if name not in PRESETS:
             parser.exit(2, f"error: unknown preset '{name}'; choose from {', '.join(PRESETS)}\n")
@@ -371,7 +379,8 @@ def main() -> None:
           f"{os.environ.get('OMP_WAIT_POLICY', 'unset')}), {os.cpu_count()} CPUs visible; load average "
           f"{load_before:.2f} before, {os.getloadavg()[0]:.2f} after; matmul 2048^3 {ceiling:.0f} GFLOP/s before, "
           f"{matmul_gflops():.0f} after; frames {frame.rgb.shape[1]}x{frame.rgb.shape[0]} from the simulated rig, "
-          f"seed {args.seed}; views {inference.views or 'flips (the task default)'}, pick {inference.mgn_pick}, "
+          f"seed {args.seed}; {args.inference} inference: views {inference.views or 'flips (the task default)'}, "
+          f"relations {inference.relations or 'geometric (the task default)'}, pick {inference.mgn_pick}, "
           f"input view {inference.input_view}, {args.backend} backend")
     assert first is not None
     print(f"fps={first.frames / (sum(first.ms) / 1e3):.2f} pipeline/forward={sum(first.ms) / sum(first.forward_ms):.2f}")

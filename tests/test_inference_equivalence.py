@@ -5,7 +5,8 @@ flipped views, geometric relations, the checked MGN pick) on 100 frames of the s
 benchmarks/make_inference_reference.py from the code before the speed work (commit 0d35308). The frames are drawn
 again here by the same seeded code, and their digests are checked first, so a frame rendered differently is told
 apart from an inference that answers differently. The torch backend must give exactly the recorded outputs; the
-ONNX Runtime backend, whose fused kernels round differently, must agree within the tolerance stated below.
+ONNX Runtime backend, whose fused kernels round differently, must agree within the tolerance stated below, and the
+bfloat16 backend (torch-bf16: about three significant digits) within its own, looser one.
 """
 
 from __future__ import annotations
@@ -28,6 +29,14 @@ ONNX_GRASP_PX = 2.0
 ONNX_DEPTH_M = 1e-3
 ONNX_QUALITY = 1e-3
 ONNX_FRAMES = 30  # of the 100: the export and a second pass over all would double the test's time
+
+# The bf16 backend's tolerance (measured on all 100 frames at its introduction: mask IoU 0.972 at worst, median
+# 0.999; 90 of 99 grasps within 2 px and at the same angle, the others moved to another near-tied candidate,
+# every one on the recorded mask).
+BF16_MASK_IOU = 0.97  # on every frame
+BF16_MEDIAN_IOU = 0.99
+BF16_SAME_GRASP_SHARE = 0.8  # grasps within ONNX_GRASP_PX and at the recorded angle
+BF16_FRAMES = 30
 
 
 @pytest.fixture(scope="module")
@@ -94,6 +103,41 @@ def test_the_onnx_backend_gives_the_recorded_masks_and_grasps_within_its_toleran
         assert abs(grasp[depth] - want[depth]) <= ONNX_DEPTH_M and abs(grasp[quality] - want[quality]) <= ONNX_QUALITY
 
 
+@pytest.mark.slow
+def test_the_bf16_backend_gives_the_recorded_masks_and_grasps_within_its_tolerance(recorded, reference_threads):
+    data, masks = recorded
+    got = outputs(BF16_FRAMES, int(data["seed"]), "torch-bf16", data)
+    fields = {f: k for k, f in enumerate(reference.GRASP_FIELDS)}
+    u, v, angle = (fields[f] for f in ("u", "v", "angle"))
+    ious, same, grasps = [], 0, 0
+    for i, (mask, grasp) in enumerate(got):
+        union = (mask | masks[i]).sum()
+        ious.append((mask & masks[i]).sum() / union if union else 1.0)
+        assert ious[-1] >= BF16_MASK_IOU, f"frame {i}: mask IoU {ious[-1]:.4f} with the fp32 mask"
+        want = data["grasps"][i]
+        assert np.isnan(grasp[0]) == np.isnan(want[0]), f"frame {i}: a grasp in one precision only"
+        if np.isnan(want[0]):
+            continue
+        grasps += 1
+        assert masks[i][int(round(grasp[v])), int(round(grasp[u]))], f"frame {i}: the grasp left the object"
+        same += np.hypot(grasp[u] - want[u], grasp[v] - want[v]) <= ONNX_GRASP_PX and \
+            grasp[angle] == pytest.approx(want[angle])
+    assert np.median(ious) >= BF16_MEDIAN_IOU
+    assert grasps >= 25 and same >= BF16_SAME_GRASP_SHARE * grasps, f"{same} of {grasps} grasps as in fp32"
+
+
+def test_the_bf16_backend_is_refused_off_the_cpu():
+    import torch
+
+    from ogrg_robot.errors import OgrgError
+    from ogrg_robot.model.bf16 import precision
+
+    with pytest.raises(OgrgError, match="the torch-bf16 backend runs on the CPU, not on cuda"):
+        precision("torch-bf16", torch.device("cuda"))
+    with precision("torch", torch.device("cuda")):  # fp32 runs anywhere
+        pass
+
+
 def test_an_instruction_asked_again_reuses_its_text_features_and_answers_the_same():
     from ogrg_robot import services
     from ogrg_robot.model.inference import load_grounder
@@ -127,7 +171,7 @@ def test_an_unknown_backend_is_refused_by_name():
     from ogrg_robot.model.inference import load_grounder
     from ogrg_robot.model.mgn_grasp import load_predictor
 
-    with pytest.raises(OgrgError, match="unknown backend 'tensorrt'; choose one of torch, onnx"):
+    with pytest.raises(OgrgError, match="unknown backend 'tensorrt'; choose one of torch, torch-bf16, onnx"):
         load_grounder(services.SHIPPED_GROUNDER, backend="tensorrt")
     with pytest.raises(OgrgError, match="unknown backend 'gpu'"):
         load_predictor(services.SHIPPED_MGN, backend="gpu")

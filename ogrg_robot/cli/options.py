@@ -71,9 +71,11 @@ MgnPick = Annotated[str | None, typer.Option(
          f"anywhere on the mask). {_OF_SETTING} (shipped: checked).")]
 
 Backend = Annotated[str | None, typer.Option(
-    help="What runs the networks: torch (PyTorch) or onnx (ONNX Runtime: `pip install 'ogrg-robot[onnx]'`; the same "
-         "masks and grasps, about 1.5x faster network forwards on a CPU; the first run exports the graphs, ~30 s "
-         "each, cached under ~/.cache/ogrg_robot/onnx). Default: torch.")]
+    help="What runs the networks: torch (PyTorch), torch-bf16 (PyTorch in bfloat16 on a CPU with bf16 instructions: "
+         "about 1.7x faster forwards for the paper preset, masks that can differ at their edges), or onnx (ONNX "
+         "Runtime: `pip install 'ogrg-robot[onnx]'`; the same masks and grasps, about 1.5x faster network forwards "
+         "on a CPU; the first run exports the graphs, ~30 s each, cached under ~/.cache/ogrg_robot/onnx). "
+         "Default: torch.")]
 
 INFERENCE = "shipped"  # the commands' default --inference
 

@@ -36,6 +36,7 @@ from ogrg_robot.errors import OgrgError
 from ogrg_robot.grasp.geometric import mask_position
 from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.language.query import Between, Relation
+from ogrg_robot.model.bf16 import precision
 from ogrg_robot.model.config import OGRGConfig
 from ogrg_robot.model.inference_config import DEFAULT_INFERENCE, InferenceConfig
 from ogrg_robot.model.preprocess import FrameTensors, prepare_frame, tokenize, unletterbox
@@ -134,15 +135,17 @@ class OGRGGrounder:
         with ``inputs[k % len(inputs)]``); every output has one row per text."""
         ids, attn = tokenize(self.tokenizer, list(texts), self.config.max_tokens, pad_to_max=False)
         ids, attn = ids.to(self.device), attn.to(self.device)
-        extra = {"text_prefix": self.text_prefix(ids, attn)} if hasattr(self.network, "text_prefix") else {}
-        return self.network(
-            torch.stack([x.image for x in inputs]).to(self.device),
-            torch.stack([x.depth for x in inputs]).to(self.device) if self.config.use_depth else None,
-            ids,
-            attn,
-            texts_per_image=len(texts) // len(inputs),
-            **extra,
-        )
+        with precision(self.backend, self.device):
+            extra = {"text_prefix": self.text_prefix(ids, attn)} if hasattr(self.network, "text_prefix") else {}
+            out = self.network(
+                torch.stack([x.image for x in inputs]).to(self.device),
+                torch.stack([x.depth for x in inputs]).to(self.device) if self.config.use_depth else None,
+                ids,
+                attn,
+                texts_per_image=len(texts) // len(inputs),
+                **extra,
+            )
+        return {name: t.float() for name, t in out.items()}
 
     def text_prefix(self, ids: torch.Tensor, attn: torch.Tensor) -> torch.Tensor:
         """The network's text prefix for these token rows, kept for the last PREFIXES_KEPT batches of texts."""

@@ -49,7 +49,10 @@ MGN_PICKS = ("checked", "argmax")
 # "canonical": the frame re-projected into the training camera through depth and T_base_camera (any camera
 # pose); "camera": the frame as the camera took it (the paper's).
 INPUT_VIEWS = ("canonical", "camera")
-BACKENDS = ("torch", "onnx")  # what runs the networks: PyTorch, or ONNX Runtime (model/onnx_backend.py)
+# What runs the networks: PyTorch, PyTorch in bfloat16 on the CPU (torch.autocast: matrix products and
+# convolutions in bf16, normalisations and softmax in fp32; for CPUs with bf16 instructions, e.g. AVX512-BF16),
+# or ONNX Runtime (model/onnx_backend.py).
+BACKENDS = ("torch", "torch-bf16", "onnx")
 
 # The defaults of the options that depend on the model's task: (views, relations).
 TASK_DEFAULTS: dict[str, tuple[str, str]] = {"rga": ("flips", "geometric"), "rgs": ("none", "network")}

@@ -22,6 +22,7 @@ from scipy import ndimage
 
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import RGBDFrame
+from ogrg_robot.model.bf16 import precision
 from ogrg_robot.model.config import OGRGConfig
 from ogrg_robot.model.inference_config import DEFAULT_INFERENCE, InferenceConfig
 from ogrg_robot.model.mgn import MGN
@@ -82,10 +83,11 @@ class MGNGraspPredictor:
         size = self.config.mgn.image_size
         x = prepare_frame(frame.rgb, frame.depth, size)
         m = letterbox_array(mask.astype(np.float32), x.box, nearest=True)
-        a = self.network.affordance(
-            x.image[None].to(self.device), x.depth[None].to(self.device),
-            torch.from_numpy(m)[None, None].to(self.device),
-        )[0].float().cpu().numpy()
+        with precision(self.backend, self.device):
+            a = self.network.affordance(
+                x.image[None].to(self.device), x.depth[None].to(self.device),
+                torch.from_numpy(m)[None, None].to(self.device),
+            )[0].float().cpu().numpy()
         return np.clip(unletterbox(a, x.box), 0.0, 1.0)
 
     def predict(self, frame: RGBDFrame, grounding: Grounding) -> PixelGrasp | None:
