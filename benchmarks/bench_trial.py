@@ -3,7 +3,7 @@
 Run: python benchmarks/bench_trial.py [--trials 10] [--grounder oracle|model] [--grasp geometric|mgn]
                                      [--views flips|mirror|none] [--region-rule mean|mass]
                                      [--relations geometric|network] [--mgn-pick checked|argmax]
-                                     [--backend torch|onnx]
+                                     [--backend torch|torch-bf16|onnx]
 Uses the cases of `ogrg eval --protocol mixed` (seed 1000) and stops each trial after the lift
 check, as the evaluation does. "execute" is simulated time stepped as fast as the CPU allows,
 not robot time. Prints medians and 90th percentiles; nothing is asserted. This machine's speed
@@ -29,7 +29,7 @@ def main() -> None:
     parser.add_argument("--region-rule", default="mean", help="the mask region kept: mean (default) or mass")
     parser.add_argument("--relations", default=None, help="Rel instructions: geometric (default) or network")
     parser.add_argument("--mgn-pick", default="checked", help="checked (default) or argmax")
-    parser.add_argument("--backend", default="torch", help="what runs the networks: torch (default) or onnx")
+    parser.add_argument("--backend", default="torch", help="what runs the networks: torch (default), torch-bf16 or onnx")
     args = parser.parse_args()
 
     import torch

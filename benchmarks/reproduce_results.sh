@@ -214,6 +214,14 @@ $PY benchmarks/bench_model.py --frames 60 --views none
 $PY benchmarks/bench_model.py --presets paper
 OMP_WAIT_POLICY=PASSIVE $PY benchmarks/bench_model.py --backend onnx
 OMP_WAIT_POLICY=PASSIVE $PY benchmarks/bench_model.py --presets paper --views none --mgn-pick argmax --frames 24 --backend onnx
+# the paper preset under the paper's inference (one grounder forward a frame), on each backend
+for backend in onnx torch torch-bf16; do
+  OMP_WAIT_POLICY=PASSIVE $PY benchmarks/bench_model.py --presets paper --inference paper --frames 24 --backend $backend \
+    --profile-top 0
+done
+for backend in onnx torch; do
+  OMP_WAIT_POLICY=PASSIVE $PY benchmarks/bench_trial.py --grounder model --grasp mgn --trials 30 --backend $backend
+done
 for relations in geometric network; do
   $PY benchmarks/bench_trial.py --grounder model --grasp mgn --trials 30 --relations $relations
 done

@@ -320,8 +320,8 @@ def load_grounder(path: str | Path, device: str | torch.device = "cpu", expect: 
                   check_instruction: Callable[[str], object] | None = None, backend: str = "torch") -> OGRGGrounder:
     """An OGRGGrounder from a checkpoint (its tokenizer from the config's text source, offline).
 
-    One view: ``views.with_views`` wraps it in the test-time views ``inference`` names. ``backend``: "torch", or
-    "onnx" (ONNX Runtime, ``onnx_backend``).
+    One view: ``views.with_views`` wraps it in the test-time views ``inference`` names. ``backend``: "torch", "torch-bf16"
+    (bfloat16 autocast, ``bf16``) or "onnx" (ONNX Runtime, ``onnx_backend``).
     """
     from ogrg_robot.model.backbones import load_tokenizer
     from ogrg_robot.model.checkpoint import load_ogrg

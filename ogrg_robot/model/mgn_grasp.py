@@ -166,7 +166,7 @@ def load_predictor(path: str | Path, device: str | torch.device = "cpu", expect:
                    inference: InferenceConfig = DEFAULT_INFERENCE, table_z: float = 0.0,
                    backend: str = "torch") -> MGNGraspPredictor:
     """An MGNGraspPredictor from a checkpoint holding an MGN (its pick rule from ``inference``; ``table_z``: the
-    rig's table height, which the hand-collision check ignores; ``backend``: "torch" or "onnx")."""
+    rig's table height, which the hand-collision check ignores; ``backend``: "torch", "torch-bf16" or "onnx")."""
     from ogrg_robot.model.checkpoint import load_mgn
 
     model, config = load_mgn(path, expect=expect, device=device)
