@@ -15,10 +15,11 @@ shifted benchmark 30-38). Steps, each skipped when its output exists (rerun to r
     python benchmarks/adapt_from_trials.py [--trials 200] [--levels 0 50 100 200] [--cases 300] [--out runs/adapt]
         [--mix-sim DIR ...] [--rga-steps 300] [--mgn-steps 600 | --mgn-passes P] [--mgn-lr 2.5e-4]
 
-A run's defaults are the first recipe's (docs/results.md); another recipe wants its own --out (the trials can be
-shared: copy OUT/trials).
+A run's defaults are the first recipe's; the figures in docs/results.md are the second's (`--mgn-passes 4 --mix-sim
+runs/data/train-rand-21 runs/data/train-grasps-v2 --out runs/adapt-b`). Another recipe wants its own --out (the
+trials can be shared: copy OUT/trials and OUT/n0).
 
-About an hour on two cores (trials ~5 min, each level's fine-tune ~5 min and its two evaluations ~5 min).
+About 50 minutes on two cores (trials ~15 min, each level's fine-tune ~3 min and its two evaluations ~6 min).
 """
 
 from __future__ import annotations

@@ -208,6 +208,12 @@ for set in phrasings phrasings-dev2 phrasings-dev3 phrasings-dev4 phrasings-test
 done
 $OGRG eval --protocol phrasings --scenes ogrg_robot/data/phrasings-test4.json --inference paper --backend onnx \
   --workers 2 --json runs/eval-phrasings-test4-paper.json
+# learning from trials (#20): 200 trials on the 55-degree rig, labelled from truth, fine-tunes at 0/50/100/200
+$OGRG collect --out runs/data/train-rand-21 --scenes 2000 --seed 21 --grasps-per-scene 3 --protocol-share 0.5 \
+  --instructions-per-kind 2 --domain training --workers 2
+$OGRG collect --out runs/data/train-grasps-v2 --scenes 700 --seed 3 --grasps-per-scene 4 --protocol-share 0.5 --workers 2
+$PY benchmarks/adapt_from_trials.py --mgn-passes 4 --mix-sim runs/data/train-rand-21 runs/data/train-grasps-v2 \
+  --out runs/adapt-b
 # speed (the speed table of docs/results.md; this machine's speed varies between runs, so run them alternately to compare)
 $PY benchmarks/bench_model.py --frames 60
 $PY benchmarks/bench_model.py --frames 60 --views none
