@@ -11,7 +11,8 @@ A breakdown of the same pass (explicit timers around the steps) and a cProfile p
 (top cumulative ogrg_robot entries) show where the rest goes.
 
     python benchmarks/bench_model.py [--frames 30] [--presets tiny [paper]] [--threads 2] [--inference shipped|paper]
-                                     [--views flips|mirror|none] [--mgn-pick checked|argmax] [--seed 0] [--profile-top 25] [--backend torch|onnx]
+                                     [--views flips|mirror|none] [--mgn-pick checked|argmax] [--seed 0]
+                                     [--profile-top 25] [--backend torch|torch-bf16|onnx]
 
 ``tiny`` is the shipped model. ``paper`` has no shipped weights: it runs random weights at its own 416 px (speed
 does not depend on them), and its grasp step gets the named object's true mask, as a trained model would give.
@@ -19,7 +20,8 @@ The last line is ``fps=<n> pipeline/forward=<r>`` of the first preset: frames pe
 and its time over the network forwards' time, the same frames, one run.
 
 ``--backend onnx`` runs both networks on ONNX Runtime (``ogrg_robot.model.onnx_backend``, the ``[onnx]`` extra; the
-first run exports them, about a minute). The machine may be shared: the load average and a 2048^3 matrix-multiply rate are printed before and after;
+first run exports them, about a minute); ``--backend torch-bf16`` runs them in bfloat16 (``ogrg_robot.model.bf16``).
+``--inference paper`` is the paper's inference (one grounder forward a frame), ``shipped`` ours. The machine may be shared: the load average and a 2048^3 matrix-multiply rate are printed before and after;
 compare figures from one run. On a busy machine two threads spin-wait for each other (OpenMP's default), so
 OMP_WAIT_POLICY=PASSIVE (set before Python starts) or --threads 1 helps when others share the cores: with the load
 average at 4-20 on the two cores, eager PyTorch on two spinning threads fell to 0.2-0.4 FPS, where ONNX Runtime

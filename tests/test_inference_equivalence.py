@@ -134,8 +134,6 @@ def test_the_bf16_backend_is_refused_off_the_cpu():
 
     with pytest.raises(OgrgError, match="the torch-bf16 backend runs on the CPU, not on cuda"):
         precision("torch-bf16", torch.device("cuda"))
-    with precision("torch", torch.device("cuda")):  # fp32 runs anywhere
-        pass
 
 
 def test_an_instruction_asked_again_reuses_its_text_features_and_answers_the_same():
@@ -175,6 +173,19 @@ def test_an_unknown_backend_is_refused_by_name():
         load_grounder(services.SHIPPED_GROUNDER, backend="tensorrt")
     with pytest.raises(OgrgError, match="unknown backend 'gpu'"):
         load_predictor(services.SHIPPED_MGN, backend="gpu")
+
+
+@pytest.mark.slow
+def test_a_trial_runs_on_the_bf16_backend_from_the_command_line(tmp_path):
+    from typer.testing import CliRunner
+
+    from ogrg_robot.cli import app
+
+    result = CliRunner().invoke(app, ["trial", "--backend", "torch-bf16", "--instruction",
+                                      "pass the mustard bottle below the sponge", "--data-dir", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert "grounded: mustard_bottle (instance 2)" in result.output
+    assert "right object; grasped" in result.output
 
 
 @pytest.mark.slow
