@@ -67,7 +67,7 @@ def test_unknown_option_values_give_one_line_errors(tmp_path):
         (("trial", "-i", "pass the sponge", "--region-rule", "biggest"), "unknown --region-rule 'biggest'"),
         (("trial", "-i", "pass the sponge", "--task", "rgb"), "unknown task 'rgb'"),
         (("replay", "some-trial", "--mgn-pick", "best"), "unknown --mgn-pick 'best'"),
-        (("eval", "--backend", "tflite"), "unknown --backend 'tflite'; choose one of torch, onnx"),
+        (("eval", "--backend", "tflite"), "unknown --backend 'tflite'; choose one of torch, torch-bf16, onnx"),
         (("eval", "--mask-threshold", "1.5"), "--mask-threshold 1.5 is not a probability"),
         (("train", "--task", "rgb", "--data", str(tmp_path)), "unknown task 'rgb'"),
         (("train", "--task", "mgn", "--data", str(tmp_path), "--freeze-text"), "--freeze-text is for --task rga"),

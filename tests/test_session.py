@@ -58,7 +58,7 @@ def test_a_session_with_an_unknown_backend_is_refused_in_one_line_before_it_exis
     proc = subprocess.run([OGRG, "session", "run", str(tmp_path / "plan.toml"), "--yes", "--backend", "tflite",
                            "--data-dir", str(tmp_path / "data")], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "error: unknown --backend 'tflite'; choose one of torch, onnx"
+    assert proc.stderr.strip() == "error: unknown --backend 'tflite'; choose one of torch, torch-bf16, onnx"
     assert not (tmp_path / "data" / "ledger.sqlite").exists() or not session_rows(tmp_path / "data")
 
 
