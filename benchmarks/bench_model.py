@@ -21,8 +21,9 @@ and its time over the network forwards' time, the same frames, one run.
 
 ``--backend onnx`` runs both networks on ONNX Runtime (``ogrg_robot.model.onnx_backend``, the ``[onnx]`` extra; the
 first run exports them, about a minute); ``--backend torch-bf16`` runs them in bfloat16 (``ogrg_robot.model.bf16``).
-``--inference paper`` is the paper's inference (one grounder forward a frame), ``shipped`` ours. The machine may be shared: the load average and a 2048^3 matrix-multiply rate are printed before and after;
-compare figures from one run. On a busy machine two threads spin-wait for each other (OpenMP's default), so
+``--inference paper`` is the paper's inference (one grounder forward a frame), ``shipped`` ours. The machine may be
+shared: the load average and a 2048^3 matrix-multiply rate are printed before and after; compare figures from one
+run. On a busy machine two threads spin-wait for each other (OpenMP's default), so
 OMP_WAIT_POLICY=PASSIVE (set before Python starts) or --threads 1 helps when others share the cores: with the load
 average at 4-20 on the two cores, eager PyTorch on two spinning threads fell to 0.2-0.4 FPS, where ONNX Runtime
 (which does not spin) kept 4-7 FPS.
@@ -32,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import dataclasses
 import functools
 import io
 import os
@@ -151,29 +151,19 @@ class Bench:
     note: str
 
 
-def shipped_services(rig: Any, inference: Any, checkpoint: Path | None, mgn_checkpoint: Path | None,
-                     backend: str = "torch") -> Bench:
+def shipped_services(rig: Any, inference: Any, checkpoint: Path | None, mgn_checkpoint: Path | None) -> Bench:
+    """The shipped models as ``ogrg trial`` builds them (``inference.backend`` runs their networks)."""
     from ogrg_robot import services as svc
 
     choice = svc.resolve_choice("model", "mgn", "rga", simulated=True)
     built = svc.build_services(rig, choice, checkpoint=checkpoint, mgn_checkpoint=mgn_checkpoint, inference=inference)
-    grounder, predictor = built.grounder, built.predictor
-    if backend != "torch":  # the same models and inference, their networks on another backend
-        from ogrg_robot import language
-        from ogrg_robot.model.inference import load_grounder
-        from ogrg_robot.model.mgn_grasp import load_predictor
-        from ogrg_robot.model.views import with_views
-
-        grounder = with_views(load_grounder(checkpoint or svc.shipped_grounder("rga"), inference=inference,
-                                            check_instruction=language.parse, backend=backend))
-        predictor = load_predictor(mgn_checkpoint or svc.SHIPPED_MGN, inference=inference,
-                                   table_z=rig.config.workspace.table_z, backend=backend)
     grounder_file = checkpoint or svc.shipped_grounder("rga")
-    note = f"{Path(grounder_file).name} + {Path(mgn_checkpoint or svc.SHIPPED_MGN).name}, {backend} backend"
-    return Bench("tiny", grounder, predictor, built.view, Timers(), False, note)
+    note = (f"{Path(grounder_file).name} + {Path(mgn_checkpoint or svc.SHIPPED_MGN).name}, "
+            f"{inference.backend} backend")
+    return Bench("tiny", built.grounder, built.predictor, built.view, Timers(), False, note)
 
 
-def random_services(name: str, rig: Any, inference: Any, backend: str = "torch") -> Bench:
+def random_services(name: str, rig: Any, inference: Any) -> Bench:
     """A preset with random weights, configured as the shipped inference is (its views, pick and view)."""
     from ogrg_robot import language
     from ogrg_robot.canonical import CanonicalView
@@ -189,9 +179,9 @@ def random_services(name: str, rig: Any, inference: Any, backend: str = "torch")
     model = build_ogrg_random(config)
     table_z = rig.config.workspace.table_z
     grounder = with_views(OGRGGrounder(model, load_tokenizer(config.text), config, check_instruction=language.parse,
-                                       inference=inference, backend=backend))
+                                       inference=inference, backend=inference.backend))
     predictor = MGNGraspPredictor(build_mgn(config.mgn), config, inference=inference, table_z=table_z,
-                                  backend=backend)
+                                  backend=inference.backend)
     view = CanonicalView.look_down(table_z) if inference.input_view == "canonical" else None
     return Bench(name, grounder, predictor, view, Timers(), True,
                     "random weights (no shipped checkpoint); the grasp step gets the named object's true mask")
@@ -342,20 +332,15 @@ def main() -> None:
                         "torch-bf16 (PyTorch under bfloat16 autocast) or onnx (ONNX Runtime, the [onnx] extra)")
     parser.add_argument("--profile-top", type=int, default=25, help="cProfile entries to print (0: no profile pass)")
     args = parser.parse_args()
+    from ogrg_robot.cli.options import inference_config
     from ogrg_robot.errors import OgrgError
     from ogrg_robot.model.config import PRESETS
-    from ogrg_robot.model.inference_config import BACKENDS, named_inference
 
-    try:
-        inference = named_inference(args.inference)
-        if args.views is not None:
-            inference = dataclasses.replace(inference, views=args.views)
-        if args.mgn_pick is not None:
-            inference = dataclasses.replace(inference, mgn_pick=args.mgn_pick)
+    try:  # the named setting with the options given, as the commands build it (an unknown value refused by name)
+        inference = inference_config(inference=args.inference, views=args.views, mgn_pick=args.mgn_pick,
+                                     backend=args.backend)
     except OgrgError as exc:
         parser.exit(2, f"error: {exc}\n")
-    if args.backend not in BACKENDS:
-        parser.exit(2, f"error: unknown --backend '{args.backend}'; choose one of {', '.join(BACKENDS)}\n")
     for name in args.presets:
         if name not in PRESETS:
             parser.exit(2, f"error: unknown preset '{name}'; choose from {', '.join(PRESETS)}\n")
@@ -369,8 +354,8 @@ def main() -> None:
     try:
         for name in args.presets:
             count = args.frames if name == "tiny" else max(3, args.frames // 4)
-            s = (shipped_services(rig, inference, args.checkpoint, args.mgn_checkpoint, args.backend) if name == "tiny"
-                 else random_services(name, rig, inference, args.backend))
+            s = (shipped_services(rig, inference, args.checkpoint, args.mgn_checkpoint) if name == "tiny"
+                 else random_services(name, rig, inference))
             r = bench(s, samples[:count], min(args.warmup, count), args.profile_top)
             report(r, s)
             first = first or r

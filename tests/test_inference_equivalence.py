@@ -176,25 +176,13 @@ def test_an_unknown_backend_is_refused_by_name():
 
 
 @pytest.mark.slow
-def test_a_trial_runs_on_the_bf16_backend_from_the_command_line(tmp_path):
+@pytest.mark.parametrize("backend", ["onnx", "torch-bf16"])
+def test_a_trial_runs_on_another_backend_from_the_command_line(tmp_path, backend):
     from typer.testing import CliRunner
 
     from ogrg_robot.cli import app
 
-    result = CliRunner().invoke(app, ["trial", "--backend", "torch-bf16", "--instruction",
-                                      "pass the mustard bottle below the sponge", "--data-dir", str(tmp_path)])
-    assert result.exit_code == 0, result.output
-    assert "grounded: mustard_bottle (instance 2)" in result.output
-    assert "right object; grasped" in result.output
-
-
-@pytest.mark.slow
-def test_a_trial_runs_on_the_onnx_backend_from_the_command_line(tmp_path):
-    from typer.testing import CliRunner
-
-    from ogrg_robot.cli import app
-
-    result = CliRunner().invoke(app, ["trial", "--backend", "onnx", "--instruction",
+    result = CliRunner().invoke(app, ["trial", "--backend", backend, "--instruction",
                                       "pass the mustard bottle below the sponge", "--data-dir", str(tmp_path)])
     assert result.exit_code == 0, result.output
     assert "grounded: mustard_bottle (instance 2)" in result.output

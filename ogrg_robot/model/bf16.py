@@ -13,8 +13,7 @@ from typing import Any
 import torch
 
 from ogrg_robot.errors import OgrgError
-
-BACKEND = "torch-bf16"
+from ogrg_robot.model.inference_config import BF16_BACKEND as BACKEND
 
 
 def precision(backend: str, device: torch.device) -> Any:

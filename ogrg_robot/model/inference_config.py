@@ -52,7 +52,8 @@ INPUT_VIEWS = ("canonical", "camera")
 # What runs the networks: PyTorch, PyTorch in bfloat16 on the CPU (torch.autocast: matrix products and
 # convolutions in bf16, normalisations and softmax in fp32; for CPUs with bf16 instructions, e.g. AVX512-BF16),
 # or ONNX Runtime (model/onnx_backend.py).
-BACKENDS = ("torch", "torch-bf16", "onnx")
+BF16_BACKEND = "torch-bf16"  # model/bf16.py
+BACKENDS = ("torch", BF16_BACKEND, "onnx")
 
 # The defaults of the options that depend on the model's task: (views, relations).
 TASK_DEFAULTS: dict[str, tuple[str, str]] = {"rga": ("flips", "geometric"), "rgs": ("none", "network")}
