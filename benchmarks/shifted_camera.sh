@@ -6,7 +6,8 @@
 #   MODEL=v1 (default): the weights shipped before the randomized world (those of commit 3a84db7, taken from
 #     git), with the canonical view (the default) and with the camera's own frame (--input-view camera).
 #   MODEL=shipped: the weights in ogrg_robot/weights now, with the canonical view.
-# Outputs under runs/shift/MODEL/ (git-ignored, resumable); about 2-3 minutes a row on 2 idle cores.
+# OUT: the outputs' folder name under runs/shift (default MODEL), e.g. to keep one commit's rows apart.
+# Outputs under runs/shift/OUT/ (git-ignored, resumable); about 2-3 minutes a row on 2 idle cores.
 # Then: python benchmarks/shift_table.py
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,9 +15,10 @@ OGRG=${OGRG:-.venv/bin/ogrg}
 MODEL=${MODEL:-v1}
 CASES=${CASES:-300}
 export HF_HUB_OFFLINE=1
-out=runs/shift/$MODEL
+out=runs/shift/${OUT:-$MODEL}
 mkdir -p "$out"
-P="$OGRG eval --protocol paper --cases $CASES --seed 4242"
+# EVAL_FLAGS: e.g. "--backend onnx" (the same masks, tests/test_inference_equivalence.py; faster on 2 cores).
+P="$OGRG eval --protocol paper --cases $CASES --seed 4242 ${EVAL_FLAGS:-}"
 case $MODEL in
   v1)
     mkdir -p runs/weights/v1

@@ -271,6 +271,41 @@ def test_a_few_training_steps_lower_the_grounding_and_mgn_losses(collected, tmp_
 
 
 @pytest.mark.slow
+def test_an_mgn_trained_on_windows_keeps_its_window_and_grasps_inside_the_mask(collected, tmp_path):
+    import torch
+
+    from ogrg_robot.model.crop import CropBox
+    from ogrg_robot.model.mgn_grasp import load_predictor
+    from ogrg_robot.perception import Grounding
+    from ogrg_robot.train.engine import TrainConfig
+    from ogrg_robot.train.rga import train_mgn
+
+    torch.manual_seed(0)
+    cfg = TrainConfig(out_dir=tmp_path / "w", steps=12, lr=1e-3, batch_size=4, progress=False,
+                      checkpoint_every=None, log_interval=1)
+    shipped = Path(__file__).parents[1] / "ogrg_robot" / "weights" / "mgn-tiny.safetensors"
+    m = train_mgn(collected, "tiny", cfg, export=tmp_path / "w.safetensors", init=shipped, crop_m=0.3)
+    assert np.mean([l for _, l in m.losses[-3:]]) < np.mean([l for _, l in m.losses[:3]]), m.losses
+    predictor = load_predictor(tmp_path / "w.safetensors")
+    assert predictor.config.mgn.crop_m == 0.3  # the window travels with the checkpoint
+    frame, _ = load_scene_frame(scene_path(collected, 0))
+    mask = np.zeros(frame.depth.shape, bool)
+    mask[100:120, 150:170] = True
+    a = predictor.affordances(frame, mask)
+    assert a.shape[1:] == frame.depth.shape
+    # Nothing outside the window: the MGN did not look there.
+    box = CropBox.around(mask, frame.depth, frame.intrinsics.fx, predictor.config.mgn.image_size, 0.3)
+    assert not a[:, :, : max(0, int(box.x0) - 2)].any() and not a[:, : max(0, int(box.y0) - 2)].any()
+    grasp = predictor.predict(frame, Grounding(mask=mask))
+    assert grasp is not None and mask[int(round(grasp.v)), int(round(grasp.u))]
+    # Fine-tuning it further keeps its window unless told otherwise.
+    again = train_mgn(collected, "tiny", TrainConfig(out_dir=tmp_path / "w2", steps=2, batch_size=4, progress=False,
+                                                     checkpoint_every=None), export=tmp_path / "w2.safetensors",
+                      init=tmp_path / "w.safetensors")
+    assert again.step == 2 and load_predictor(tmp_path / "w2.safetensors").config.mgn.crop_m == 0.3
+
+
+@pytest.mark.slow
 def test_torchrun_two_processes_train_the_mgn(collected, tmp_path):
     torchrun = Path(sys.executable).parent / "torchrun"
     ogrg = Path(sys.executable).parent / "ogrg"

@@ -69,7 +69,7 @@ def test_angle_convention_matches_the_pose_conversion():
     T = grasp_pose_in_base(g, frame.intrinsics, frame.T_base_camera)
     closing = T[:3, 1]  # fingers close along tool y
     assert abs(closing[0]) > 0.99 and abs(closing[1]) < 0.05
-    assert T[2, 3] == pytest.approx(0.1 - 0.025, abs=1e-3)  # 2.5 cm into a 10 cm tall object
+    assert T[2, 3] == pytest.approx(0.1 - 0.015, abs=1e-3)  # 1.5 cm into a 10 cm tall object (FINGER_DEPTH_M)
 
 
 def test_too_wide_or_empty_gives_no_grasp():

@@ -60,6 +60,7 @@ class TrainRequest:
     data_dir: Path | None
     mix_sim: list[Path] | None = None  # rga, mgn: simulated scenes mixed into --data (e.g. exported trials)
     mix_ratio: float | None = None  # their share of each epoch (default MIX_RATIO)
+    mgn_window: float | None = None  # mgn: the window around the mask, metres (model/crop.py); None: --init's
 
 
 MIX_RATIO = 0.5
@@ -124,6 +125,9 @@ def train(
     mix_ratio: Annotated[float | None, typer.Option(
         "--mix-ratio", help=f"rga/mgn: the share of each epoch drawn from --mix-sim, in [0, 1). Default: "
                             f"{MIX_RATIO}.")] = None,
+    mgn_window: Annotated[float | None, typer.Option(
+        "--mgn-window", help="mgn: show the MGN a square window of this many metres around the mask instead of the "
+                             "whole frame (0: the whole frame, the paper's). Default: --init's, else 0.")] = None,
 ) -> None:
     """Train OGRG-RGA, the MGN, or OGRG-RGS; runs under torchrun for several processes (DDP)."""
     request = TrainRequest(
@@ -132,7 +136,7 @@ def train(
         seed=seed, image_size=image_size, threads=threads, resume=resume, export=export, init=init,
         freeze_text=freeze_text, reference_loss=reference_loss, flip_augment=flip_augment, version=version,
         visual_weights=visual_weights, text_weights=text_weights, depth_weights=depth_weights, data_dir=data_dir,
-        mix_sim=mix_sim or None, mix_ratio=mix_ratio)
+        mix_sim=mix_sim or None, mix_ratio=mix_ratio, mgn_window=mgn_window)
     raise typer.Exit(run_training(request))
 
 
@@ -149,6 +153,7 @@ def _refuse_options_of_other_tasks(request: TrainRequest) -> None:
         ("--text-weights", request.text_weights is not None, ("rga", "rgs")),
         ("--mix-sim", bool(request.mix_sim), ("rga", "mgn")),
         ("--mix-ratio", request.mix_ratio is not None, ("rga", "mgn")),
+        ("--mgn-window", request.mgn_window is not None, ("mgn",)),
     ]
     for flag, given, tasks in only_for:
         if given and request.task not in tasks:
@@ -157,6 +162,8 @@ def _refuse_options_of_other_tasks(request: TrainRequest) -> None:
                         ("--checkpoint-every", request.checkpoint_every), ("--lr", request.lr)):
         if value is not None and value <= 0:
             raise OgrgError(f"{flag} must be positive, got {short_float(value)}")
+    if request.mgn_window is not None and request.mgn_window < 0:
+        raise OgrgError(f"--mgn-window is a width in metres (0: the whole frame), got {short_float(request.mgn_window)}")
     if request.mix_ratio is not None and not request.mix_sim:
         raise OgrgError("--mix-ratio is the share of --mix-sim's scenes: give --mix-sim DIR too")
     if request.task == "rgs" and len(request.data) != 1:
@@ -242,7 +249,7 @@ def _train_rga_or_mgn(request: TrainRequest, cfg: TrainConfig) -> None:
                                  mix=mix)
     else:
         result = train_mgn(request.data, preset, cfg,  # type: ignore[arg-type]
-                           export=request.export, init=request.init, mix=mix)
+                           export=request.export, init=request.init, mix=mix, crop_m=request.mgn_window)
     _echo(f"trained {result.step} steps in {result.seconds:.0f} s; final loss {result.final_loss}")
     if request.export:
         _echo(f"exported {request.export}")

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ogrg_robot.grasp.pose import grasp_pose_in_base
+from ogrg_robot.grasp.pose import FINGER_DEPTH_M, grasp_pose_in_base
 from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.perception import Grounding, PixelGrasp
 
@@ -59,7 +59,8 @@ class GeometricGraspPredictor:
     name = "geometric"
 
     def __init__(self, max_width: float = 0.08, margin: float = 0.01, hand: HandGeometry | None = PANDA_HAND,
-                 table_z: float = 0.0) -> None:
+                 table_z: float = 0.0, depth_into_object: float = FINGER_DEPTH_M) -> None:
+        self.depth_into_object = depth_into_object  # grasp_pose_in_base's
         self.max_width = max_width
         self.margin = margin
         self.hand = hand
@@ -92,7 +93,8 @@ class GeometricGraspPredictor:
         if self.hand is None:
             return candidates[0]
         cloud = neighbour_cloud(frame, mask, self.hand, self.table_z, around=candidates[0])
-        blocked = [hand_collisions(g, frame, cloud, obj.points, self.hand, self.table_z) for g in candidates]
+        blocked = [hand_collisions(g, frame, cloud, obj.points, self.hand, self.table_z, self.depth_into_object)
+                   for g in candidates]
         return candidates[int(np.argmin(blocked))]  # argmin: the first (most direct) among the free
 
     def _starts_along(self, frame: RGBDFrame, mask: np.ndarray, pts: np.ndarray, start: np.ndarray,
@@ -122,7 +124,8 @@ class GeometricGraspPredictor:
         if depth is None:
             return None
         probe = PixelGrasp(u=float(start[0]), v=float(start[1]), angle=angle, width=self.max_width, depth=depth)
-        T = grasp_pose_in_base(probe, frame.intrinsics, frame.T_base_camera, table_z=self.table_z)
+        T = grasp_pose_in_base(probe, frame.intrinsics, frame.T_base_camera, table_z=self.table_z,
+                               depth_into_object=self.depth_into_object)
         closing, along_dir, centre = T[:2, 1], T[:2, 0], T[:2, 3]
         rel = obj.points[:, :2] - centre
         in_band = np.abs(rel @ along_dir) <= FINGER_HALF_WIDTH
@@ -198,14 +201,16 @@ def neighbour_cloud(frame: RGBDFrame, mask: np.ndarray, hand: HandGeometry = PAN
 
 
 def hand_collisions(grasp: PixelGrasp, frame: RGBDFrame, cloud: np.ndarray, object_points: np.ndarray,
-                    hand: HandGeometry = PANDA_HAND, table_z: float = 0.0) -> int:
+                    hand: HandGeometry = PANDA_HAND, table_z: float = 0.0,
+                    depth_into_object: float = FINGER_DEPTH_M) -> int:
     """How many points the open fingers or the hand would meet going down to ``grasp`` (0: a free way down).
 
     ``cloud``: the neighbours' points (neighbour_cloud); the fingers must land beside the object
     itself too (``object_points``), while the hand passes over it.
     """
     h = hand
-    T = grasp_pose_in_base(grasp, frame.intrinsics, frame.T_base_camera, table_z=table_z)
+    T = grasp_pose_in_base(grasp, frame.intrinsics, frame.T_base_camera, table_z=table_z,
+                           depth_into_object=depth_into_object)
     c = CLEARANCE
 
     def tool(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

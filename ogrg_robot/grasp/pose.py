@@ -28,12 +28,21 @@ def top_down_pose(p_base: np.ndarray, closing_dir_base: np.ndarray) -> np.ndarra
     return T
 
 
+# How far below the seen surface the fingers' centre closes (the fingertips go 1.1 cm further). 2.5 cm took the
+# fingertips past the widest part of a 7 cm ball or can-sized object, where the open hand leaves 1-4 mm a side:
+# most grasps lost in the shifted domain were the open fingers landing on the object's own top (experiments.md).
+FINGER_DEPTH_M = 0.015
+# The depth of every collected grasp attempt (the labels of the shipped MGN and the RGS fixture): kept, so that a
+# collection made again writes the same labels.
+LABEL_FINGER_DEPTH_M = 0.025
+
+
 def grasp_pose_in_base(
     grasp: PixelGrasp,
     intrinsics: CameraIntrinsics,
     T_base_camera: np.ndarray,
     table_z: float = 0.0,
-    depth_into_object: float = 0.025,
+    depth_into_object: float = FINGER_DEPTH_M,
     min_height: float = 0.015,
 ) -> np.ndarray:
     """T_base_tool for ``grasp``: the fingers' centre goes below the seen surface.

@@ -94,6 +94,9 @@ class MGNConfig:
     image_size: int = 224
     opening_width: float = 0.07  # the fixed gripper opening l*, metres
     weights: str | None = None  # optional local torchvision resnet18 state dict
+    # Not in the paper: > 0 shows the MGN a square window of this many metres around the mask (model/crop.py)
+    # instead of the whole frame letterboxed (0, the paper's).
+    crop_m: float = 0.0
 
     @property
     def angle_step(self) -> float:

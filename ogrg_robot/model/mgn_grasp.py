@@ -24,6 +24,7 @@ from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import RGBDFrame
 from ogrg_robot.model.bf16 import precision
 from ogrg_robot.model.config import OGRGConfig
+from ogrg_robot.model.crop import CropBox, crop_inputs
 from ogrg_robot.model.inference_config import DEFAULT_INFERENCE, InferenceConfig
 from ogrg_robot.model.mgn import MGN
 from ogrg_robot.model.preprocess import letterbox_array, prepare_frame, unletterbox
@@ -80,15 +81,21 @@ class MGNGraspPredictor:
     @torch.inference_mode()
     def affordances(self, frame: RGBDFrame, mask: np.ndarray) -> np.ndarray:
         """A (N, H, W) at the frame's size for a boolean grounding mask (H, W)."""
-        size = self.config.mgn.image_size
-        x = prepare_frame(frame.rgb, frame.depth, size)
-        m = letterbox_array(mask.astype(np.float32), x.box, nearest=True)
+        mgn = self.config.mgn
+        if mgn.crop_m > 0:
+            box = CropBox.around(mask, np.asarray(frame.depth, dtype=np.float32), frame.intrinsics.fx,
+                                 mgn.image_size, mgn.crop_m)
+            image, depth, m = (torch.from_numpy(t) for t in crop_inputs(frame.rgb, frame.depth, mask, box))
+            return np.clip(box.to_frame_maps(self._affordance(image, depth, m)), 0.0, 1.0)
+        x = prepare_frame(frame.rgb, frame.depth, mgn.image_size)
+        m = torch.from_numpy(letterbox_array(mask.astype(np.float32), x.box, nearest=True))[None]
+        return np.clip(unletterbox(self._affordance(x.image, x.depth, m), x.box), 0.0, 1.0)
+
+    def _affordance(self, image: torch.Tensor, depth: torch.Tensor, mask: torch.Tensor) -> np.ndarray:
+        """The network's (N, S, S) affordances for one sample's (C, S, S) inputs."""
         with precision(self.backend, self.device):
-            a = self.network.affordance(
-                x.image[None].to(self.device), x.depth[None].to(self.device),
-                torch.from_numpy(m)[None, None].to(self.device),
-            )[0].float().cpu().numpy()
-        return np.clip(unletterbox(a, x.box), 0.0, 1.0)
+            return self.network.affordance(image[None].to(self.device), depth[None].to(self.device),
+                                           mask[None].to(self.device))[0].float().cpu().numpy()
 
     def predict(self, frame: RGBDFrame, grounding: Grounding) -> PixelGrasp | None:
         mask = np.asarray(grounding.mask, dtype=bool)

@@ -308,12 +308,13 @@ class SceneCollector:
     def _sample_action(self, frame: RGBDFrame, instance_id: int, rng: np.random.Generator) -> tuple[int, int, int]:
         """Half of the attempts near the geometric grasp (to see successes), half anywhere on the object."""
         from ogrg_robot.grasp.geometric import GeometricGraspPredictor
+        from ogrg_robot.grasp.pose import LABEL_FINGER_DEPTH_M
         from ogrg_robot.perception import Grounding
 
         mask = _segmentation(frame) == instance_id
         vs, us = np.nonzero(mask)
         if rng.random() < 0.5:
-            g = GeometricGraspPredictor().predict(frame, Grounding(mask=mask))
+            g = GeometricGraspPredictor(depth_into_object=LABEL_FINGER_DEPTH_M).predict(frame, Grounding(mask=mask))
             if g is not None:
                 k = int(np.round(g.angle / np.deg2rad(30))) % N_ROTATIONS
                 u = int(np.clip(g.u + rng.normal(0, 2), 0, mask.shape[1] - 1))
@@ -326,7 +327,7 @@ class SceneCollector:
         """One simulated pick at pixel (u, v), rotation k: teleported above the grasp, then descend,
         close and lift; True when ``instance_id`` came up. A blocked arm (DriverError) is a failed
         grasp; any other error is a bug and propagates."""
-        from ogrg_robot.grasp.pose import grasp_pose_in_base
+        from ogrg_robot.grasp.pose import LABEL_FINGER_DEPTH_M, grasp_pose_in_base
         from ogrg_robot.motion.execute import execute_plan
         from ogrg_robot.motion.pick import PlanFailure, plan_pick
         from ogrg_robot.perception import PixelGrasp
@@ -336,7 +337,7 @@ class SceneCollector:
         if not np.isfinite(depth):
             return False
         grasp = PixelGrasp(u=u, v=v, angle=k * np.deg2rad(30), width=self.cfg.grasp_width, depth=depth)
-        T = grasp_pose_in_base(grasp, frame.intrinsics, frame.T_base_camera)
+        T = grasp_pose_in_base(grasp, frame.intrinsics, frame.T_base_camera, depth_into_object=LABEL_FINGER_DEPTH_M)
         plan = plan_pick(T, np.asarray(PANDA_HOME_Q), self.kinematics, self.limits, self.rig.config.workspace,
                          1.0, np.asarray(PANDA_HOME_Q))
         if isinstance(plan, PlanFailure):

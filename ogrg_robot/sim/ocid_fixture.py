@@ -88,7 +88,7 @@ class SimGraspExecutor:
 
     def attempt(self, spec: SceneSpec, frame: RGBDFrame, rect: GraspRect, body_id: int) -> bool:
         from ogrg_robot.grasp.codec import rect_to_pixel_grasp
-        from ogrg_robot.grasp.pose import grasp_pose_in_base
+        from ogrg_robot.grasp.pose import LABEL_FINGER_DEPTH_M, grasp_pose_in_base
         from ogrg_robot.motion.execute import execute_plan
         from ogrg_robot.motion.pick import PlanFailure, plan_pick
 
@@ -99,7 +99,7 @@ class SimGraspExecutor:
             return False
         self.attempts += 1
         try:
-            T = grasp_pose_in_base(grasp, frame.intrinsics, frame.T_base_camera)
+            T = grasp_pose_in_base(grasp, frame.intrinsics, frame.T_base_camera, depth_into_object=LABEL_FINGER_DEPTH_M)
             plan = plan_pick(T, home, self.kinematics, self.limits, self.rig.config.workspace, 1.0, home)
             if isinstance(plan, PlanFailure):
                 return False

@@ -57,6 +57,12 @@ class _Frame:
         return self.segmentation == instance
 
 
+def _check_not_shifted(path: Path, data) -> None:
+    if "domain" in data and str(data["domain"]) == "shifted":
+        raise OgrgError(f"{path} was collected in the shifted domain, which is for evaluation only: "
+                        "train on --domain clean or training scenes")
+
+
 class _SceneCache:
     """Letterboxed inputs per scene, computed once: the data set is small enough to hold in memory."""
 
@@ -65,9 +71,7 @@ class _SceneCache:
         self.records: list[dict] = []
         for path in files:
             with np.load(path) as data:
-                if "domain" in data and str(data["domain"]) == "shifted":
-                    raise OgrgError(f"{path} was collected in the shifted domain, which is for evaluation only: "
-                                    "train on --domain clean or training scenes")
+                _check_not_shifted(path, data)
                 x = prepare_frame(data["rgb"], data["depth"], size)
                 seg = letterbox_array(data["segmentation"].astype(np.int32), x.box, nearest=True, fill=-1)
                 masks = None
@@ -156,6 +160,59 @@ class GraspDataset(Dataset):
                 "v": torch.tensor(v), "rotation": torch.tensor(k), "label": torch.tensor(label)}
 
 
+class WindowGraspDataset(Dataset):
+    """GraspDataset for an MGN that sees a window around the mask (``MGNConfig.crop_m`` > 0, model/crop.py).
+
+    Each attempt gets its own window, centred on its target's mask moved by up to JITTER of the side (seeded by
+    the attempt's index), so that the object is not always in the middle; attempts outside it are left out.
+    """
+
+    JITTER = 0.1
+
+    def __init__(self, scene_dir: ScenesDirs, config: OGRGConfig, seed: int = 0) -> None:
+        from ogrg_robot.model.crop import CropBox, crop_inputs
+
+        size, side_m = config.mgn.image_size, config.mgn.crop_m
+        self.items: list[dict[str, torch.Tensor]] = []
+        for path in scene_files(scene_dir):
+            with np.load(path) as data:
+                _check_not_shifted(path, data)
+                rgb, depth = data["rgb"], np.asarray(data["depth"], dtype=np.float32)
+                fx = float(np.asarray(data["K"])[0, 0])
+                seg = np.asarray(data["segmentation"])
+                masks = np.asarray(data["masks"]) > 0 if "masks" in data else None
+                for u, v, k, label, target in np.asarray(data["grasps"]).reshape(-1, 5):
+                    mask = masks[int(target) - 1] if masks is not None else seg == int(target)
+                    rng = np.random.default_rng((seed, len(self.items)))
+                    box = CropBox.around(mask, depth, fx, size, side_m,
+                                         jitter=tuple(rng.uniform(-self.JITTER, self.JITTER, 2)))
+                    ui, vi = (round(c) for c in box.to_input(float(u), float(v)))
+                    if not (0 <= ui < size and 0 <= vi < size):
+                        continue
+                    image, d, m = (torch.from_numpy(t) for t in crop_inputs(rgb, depth, mask, box))
+                    self.items.append({"image": image, "depth": d, "mask": m, "u": torch.tensor(ui),
+                                       "v": torch.tensor(vi), "rotation": torch.tensor(int(k)),
+                                       "label": torch.tensor(float(label))})
+        if not self.items:
+            raise OgrgError(f"the scenes in {scene_dir} hold no grasp attempts: collect with --grasps-per-scene > 0")
+
+    def positives(self) -> float:
+        return float(np.mean([float(it["label"]) for it in self.items]))
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        return self.items[i]
+
+
+def grasp_dataset(scene_dir: ScenesDirs, config: OGRGConfig, seed: int = 0) -> Dataset:
+    """The MGN's training items as its config sees frames: the whole frame, or a window around each mask."""
+    if config.mgn.crop_m > 0:
+        return WindowGraspDataset(scene_dir, config, seed)
+    return GraspDataset(scene_dir, config)
+
+
 def grounding_loss(use_depth: bool, reference_weight: float = 0.0):
     """RGA's loss on the target mask, plus ``reference_weight`` x the same loss on Rel instructions' reference."""
     from ogrg_robot.model.losses import rga_loss
@@ -224,21 +281,30 @@ def train_grounding(scene_dir: ScenesDirs, preset: str, cfg: TrainConfig, export
 
 
 def train_mgn(scene_dir: ScenesDirs, preset: str, cfg: TrainConfig, export: Path | None = None,
-              init: Path | None = None, mix: Mix | None = None) -> TrainResult:
+              init: Path | None = None, mix: Mix | None = None, crop_m: float | None = None) -> TrainResult:
     """Train the MGN on the executed grasp attempts of collected scenes; ``init``: start from this checkpoint's
-    MGN (to fine-tune it on other data)."""
+    MGN (to fine-tune it on other data), and from its window (``crop_m``, model/crop.py) unless one is given."""
     from ogrg_robot.model.checkpoint import load_mgn, save_checkpoint
     from ogrg_robot.model.mgn import MGN
     from ogrg_robot.train.engine import dist_info, train
 
     config = _config(preset, None)
+    start = None
+    if init is not None:
+        start, start_config = load_mgn(init)
+        differ = [d for d in config.differences(start_config) if d.startswith("mgn.") and "crop_m" not in d]
+        if differ:
+            raise OgrgError(f"checkpoint {init} has an MGN unlike '{config.name}': differs in "
+                            f"{'; '.join(differ[:3])}; use the matching preset or checkpoint")
+        config = dataclasses.replace(config, mgn=dataclasses.replace(config.mgn, crop_m=start_config.mgn.crop_m))
+    if crop_m is not None:
+        config = dataclasses.replace(config, mgn=dataclasses.replace(config.mgn, crop_m=crop_m))
     model = MGN(config.mgn, load_pretrained=not cfg.resume)
-    if init is not None and not cfg.resume:
-        start, _ = load_mgn(init, expect=config)
+    if start is not None and not cfg.resume:
         model.load_state_dict(start.state_dict())
-    dataset: Dataset = GraspDataset(scene_dir, config)
+    dataset: Dataset = grasp_dataset(scene_dir, config, cfg.seed)
     if mix is not None:
-        dataset = mix.around(dataset, GraspDataset(mix.dirs, config), cfg.seed)
+        dataset = mix.around(dataset, grasp_dataset(mix.dirs, config, cfg.seed), cfg.seed)
     result = train(model, mgn_loss_fn, dataset, cfg, model_config=config.to_dict())
     if export is not None and dist_info().is_main:
         save_checkpoint(export, config, mgn=model.eval())
