@@ -13,7 +13,7 @@ from ogrg_robot.motion.pick import PlanFailure, plan_pick
 from ogrg_robot.perception import PixelGrasp
 from ogrg_robot.rig import PANDA_HOME_Q, sim_config
 from ogrg_robot.sim import catalog
-from ogrg_robot.sim.rig import open_sim_rig
+from ogrg_robot.sim.rig import SimRig, open_sim_rig
 from ogrg_robot.sim.spec import PlacedObject, SceneSpec
 
 INTRINSICS = CameraIntrinsics(width=320, height=240, fx=369.3, fy=369.3, cx=159.5, cy=119.5)
@@ -47,18 +47,22 @@ def _pick_ball(off_centre: float, depth_into_object: float) -> str:
         seen = PixelGrasp(u=159.5, v=119.5, angle=0.0, width=0.07, depth=CAMERA_Z - BALL.height)
         T = grasp_pose_in_base(seen, INTRINSICS, _looking_down_at(x, y), depth_into_object=depth_into_object)
         T[:3, 3] += off_centre * T[:3, 1]  # off the ball's centre along the closing direction
-        kinematics, limits = ArmKinematics(), limits_for(rig.arm.model)
-        plan = plan_pick(T, np.asarray(PANDA_HOME_Q), kinematics, limits, rig.config.workspace, 1.0,
-                         np.asarray(PANDA_HOME_Q))
-        assert not isinstance(plan, PlanFailure), plan
-        try:
-            lifted = execute_plan(plan, rig.arm, rig.gripper, lifted=rig.world.lifted, stop_at_verify=True,
-                                  teleport_approach=rig.world.reset_robot)
-        except DriverError:
-            return "blocked"
-        return "lifted" if ball.instance_id in lifted else "not lifted"
+        return pick_at(rig, T, ball.instance_id)
     finally:
         rig.close()
+
+
+def pick_at(rig: SimRig, T_base_tool: np.ndarray, instance_id: int) -> str:
+    """Plan and run a pick at ``T_base_tool`` on the simulated rig: "lifted", "not lifted" or "blocked"."""
+    plan = plan_pick(T_base_tool, np.asarray(PANDA_HOME_Q), ArmKinematics(), limits_for(rig.arm.model),
+                     rig.config.workspace, 1.0, np.asarray(PANDA_HOME_Q))
+    assert not isinstance(plan, PlanFailure), plan
+    try:
+        lifted = execute_plan(plan, rig.arm, rig.gripper, lifted=rig.world.lifted, stop_at_verify=True,
+                              teleport_approach=rig.world.reset_robot)
+    except DriverError:
+        return "blocked"
+    return "lifted" if instance_id in lifted else "not lifted"
 
 
 def test_a_grasp_8_mm_off_a_balls_centre_lifts_it_where_the_collected_depth_was_blocked():

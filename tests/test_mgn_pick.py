@@ -81,7 +81,9 @@ def test_a_grasp_on_the_mask_edge_gives_way_to_one_inside():
     edge = MGNGraspPredictor(model, CONFIG, inference=ARGMAX).predict(frame, Grounding(mask=mask))
     assert edge.u < 145
     inside = MGNGraspPredictor(model, CONFIG).predict(frame, Grounding(mask=mask))
-    assert abs(inside.u - 160) <= 2 and abs(inside.v - 118) <= 2 and inside.angle == pytest.approx(math.radians(60))
+    assert abs(inside.u - 160) <= 2 and abs(inside.v - 118) <= 2
+    # At 60 degrees the open fingers graze the square block's corners: the check turns the grasp towards its side.
+    assert inside.angle == pytest.approx(math.radians(60 + 7.5))
 
 
 def test_the_interior_is_a_distance_inside_the_edge_or_the_middle_of_a_thin_object():

@@ -14,7 +14,7 @@ from ogrg_robot.model.config import preset_config
 from ogrg_robot.model.inference import OGRGGrounder, likeliest_region, load_grounder
 from ogrg_robot.model.inference_config import InferenceConfig
 from ogrg_robot.model.mgn import build_mgn
-from ogrg_robot.model.mgn_grasp import MGNGraspPredictor, load_predictor
+from ogrg_robot.model.mgn_grasp import ANGLE_NUDGES_DEG, MGNGraspPredictor, load_predictor
 from ogrg_robot.model.ogrg import build_ogrg
 from ogrg_robot.model.preprocess import Letterbox
 from ogrg_robot.model.views import FlipViewsGrounder, mirrored_instruction, upside_down_instruction, with_views
@@ -147,7 +147,9 @@ def test_checkpoint_loads_into_working_adapters(tmp_path):
     mask[30:70, 40:100] = True
     grasp = predictor.predict(_frame(), Grounding(mask=mask))
     assert mask[int(grasp.v), int(grasp.u)]
-    assert (grasp.angle / math.radians(30)) == pytest.approx(round(grasp.angle / math.radians(30)))
+    # One of the MGN's rotations (30 degrees apart), turned by the checked pick if its hand was blocked.
+    turns = [math.remainder(grasp.angle - math.radians(t), math.radians(30)) for t in (0.0, *ANGLE_NUDGES_DEG)]
+    assert min(abs(t) for t in turns) == pytest.approx(0.0, abs=1e-9)
     assert 0.0 <= grasp.quality <= 1.0 and grasp.depth == pytest.approx(0.72)
 
 

@@ -5,7 +5,8 @@ affordances A (pixel and rotation k; angle = k * 30 degrees) picked by ``Inferen
     "checked"  (default) the best-scoring of up to CANDIDATES distinct grasps on the mask's
                interior (INTERIOR_M inside its edge, or INTERIOR_SHARE of the deepest pixel's
                distance on a narrower object) whose open hand meets nothing on the way down
-               (the geometric baseline's check on the depth image); if none is free, the least blocked
+               (the geometric baseline's check on the depth image); a blocked candidate is tried
+               turned by ANGLE_NUDGES_DEG before the next one; if none is free, the least blocked
     "argmax"   the paper's rule: the argmax over the whole mask
 Depth from the frame at that pixel, else the median of valid depths nearby, else in the mask; width =
 the fixed opening l* (config.mgn.opening_width). ``maps={"affordance": A}`` with A (N, H, W) at the frame's size.
@@ -13,6 +14,7 @@ the fixed opening l* (config.mgn.opening_width). ``maps={"affordance": A}`` with
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +54,10 @@ INTERIOR_M = 0.02  # m: grasp centres at least this far inside the mask's edge..
 INTERIOR_SHARE = 0.7  # ...or, on a narrower object, this share of its deepest pixel's distance
 CANDIDATES = 20  # grasps checked for a free way down, best affordance first
 CANDIDATE_SPACING_PX = 4  # two candidates of one rotation are at least this far apart (L1)
+# The MGN's rotations are 30 degrees apart, so a box can lie up to 15 degrees off the nearest one and the open
+# fingers land on its long side: a blocked candidate is tried turned by these first (shifted validation cases,
+# seed 2000; experiments.md).
+ANGLE_NUDGES_DEG = (7.5, -7.5, 15.0, -15.0)
 
 
 class MGNGraspPredictor:
@@ -155,18 +161,23 @@ def ranked_grasps(a: np.ndarray, region: np.ndarray, count: int,
     return [(k, v + int(v0), u + int(u0)) for k, v, u in picked]
 
 
-def first_free(grasps: list[PixelGrasp], frame: RGBDFrame, mask: np.ndarray, table_z: float = 0.0) -> PixelGrasp:
-    """The first grasp whose open hand meets nothing going down (the geometric check); else the least blocked."""
+def first_free(grasps: list[PixelGrasp], frame: RGBDFrame, mask: np.ndarray, table_z: float = 0.0,
+               nudges_deg: tuple[float, ...] = ANGLE_NUDGES_DEG) -> PixelGrasp:
+    """The first grasp whose open hand meets nothing going down (the geometric check), each blocked one tried
+    turned by ``nudges_deg`` before the next; else the least blocked of all tried."""
     from ogrg_robot.grasp.geometric import PANDA_HAND, ObjectPoints, hand_collisions, neighbour_cloud
 
     cloud = neighbour_cloud(frame, mask, PANDA_HAND, table_z)
     object_points = ObjectPoints(frame, mask).points
-    blocked = []
+    tried, blocked = [], []
     for g in grasps:
-        blocked.append(hand_collisions(g, frame, cloud, object_points, PANDA_HAND, table_z))
-        if blocked[-1] == 0:
-            return g
-    return grasps[int(np.argmin(blocked))]
+        for turn in (0.0, *nudges_deg):
+            turned = dataclasses.replace(g, angle=g.angle + np.radians(turn)) if turn else g
+            tried.append(turned)
+            blocked.append(hand_collisions(turned, frame, cloud, object_points, PANDA_HAND, table_z))
+            if blocked[-1] == 0:
+                return turned
+    return tried[int(np.argmin(blocked))]
 
 
 def load_predictor(path: str | Path, device: str | torch.device = "cpu", expect: str | None = None, *,
