@@ -9,6 +9,9 @@ from a copy of that commit's tree (``git archive 0d35308 | tar -x -C /tmp/orig``
 
     PYTHONPATH=/tmp/orig python /tmp/orig/benchmarks/make_inference_reference.py --commit 0d35308 \
         --out tests/data/inference_reference.npz [--frames 100] [--seed 0] [--threads 1]
+
+and again at b804d72, whose grasp step answers differently on purpose (the finger depth, the checked pick's
+turns), from a clean checkout of it: ``python benchmarks/make_inference_reference.py``.
 """
 
 from __future__ import annotations

@@ -2,7 +2,10 @@
 
 tests/data/inference_reference.npz holds the masks and grasps of the shipped inference (the shipped weights, four
 flipped views, geometric relations, the checked MGN pick) on 100 frames of the simulated rig, recorded by
-benchmarks/make_inference_reference.py from the code before the speed work (commit 0d35308). The frames are drawn
+benchmarks/make_inference_reference.py from the code before the speed work (commit 0d35308), and recorded again at
+b804d72 after two intended changes of the grasp step (the masks the same; of the 99 grasps, 17 moved with the finger
+depth of ab66ac8, whose hand check looks 1.5 cm down instead of 2.5, and 45 more with the checked pick's turns of
+b804d72). The frames are drawn
 again here by the same seeded code, and their digests are checked first, so a frame rendered differently is told
 apart from an inference that answers differently. The torch backend must give exactly the recorded outputs; the
 ONNX Runtime backend, whose fused kernels round differently, must agree within the tolerance stated below, and the
