@@ -200,6 +200,10 @@ MODEL=shipped bash benchmarks/shifted_camera.sh
 $PY benchmarks/shift_table.py
 $OGRG eval --protocol paper --cases 1600 --seed 4242 --domain shifted --backend onnx --workers 2 \
   --json runs/eval-paper-shifted-1600.json
+# the grasp step since b804d72 (results.md): the whole shifted domain at 1600 cases, then one factor at a time
+CASES=1600 ONLY=domain-shifted OUT=turns MODEL=shipped EVAL_FLAGS="--backend onnx --workers 2" bash benchmarks/shifted_camera.sh
+OUT=turns MODEL=shipped EVAL_FLAGS="--backend onnx --workers 2" bash benchmarks/shifted_camera.sh
+$PY benchmarks/shift_table.py
 bash benchmarks/paper_tables_1600.sh
 # language as people speak it (#19): every phrasing set with the shipped inference; the newest held-out set with
 # the paper's inference too

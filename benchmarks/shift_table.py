@@ -4,8 +4,8 @@ Run: python benchmarks/shift_table.py [runs/shift]
 One row per camera condition: grasp success and the named object grounded, each with its Wilson 95%
 interval (scipy). Table 1: the weights shipped before the randomized world (v1), canonical view against the
 camera's own frame. Table 2: v1 against the weights shipped now, both with the canonical view (the default).
-Table 3: the weights shipped now with the fingers 2.5 cm below the seen top (runs/shift/shipped) against 1.5 cm
-(grasp.pose.FINGER_DEPTH_M; runs/shift/depth15).
+Table 3: the weights shipped now with the grasp step of b804d72 (the fingers 1.5 cm below the seen top, blocked
+candidates turned; OUT=turns); docs/results.md sets it beside table 2's column, measured before that change.
 """
 
 from __future__ import annotations
@@ -67,10 +67,8 @@ def main() -> None:
     table(folder, [("v1", "canonical"), ("v1", "camera")],
           "| camera | v1, canonical view: grasp % | grounded % | v1, camera's frame: grasp % | grounded % |")
     table(folder, [("v1", "canonical"), ("shipped", "canonical")],
-          "| camera | v1: grasp % | grounded % | shipped now: grasp % | grounded % |")
-    table(folder, [("shipped", "canonical"), ("depth15", "canonical")],
-          "| camera | shipped before, fingers 2.5 cm below the top: grasp % | grounded % | "
-          "fingers 1.5 cm below (OUT=depth15): grasp % | grounded % |")
+          "| camera | v1: grasp % | grounded % | the weights shipped now (grasp step before b804d72): grasp % | grounded % |")
+    table(folder, [("turns", "canonical")], "| camera | the grasp step of b804d72: grasp % | grounded % |")
     print("The paper's protocol, seed 4242 (150 seen and 150 unseen backgrounds per 300 cases); "
           "[Wilson 95% interval].")
 

@@ -21,7 +21,7 @@ def top_down_pose(p_base: np.ndarray, closing_dir_base: np.ndarray) -> np.ndarra
         raise ValueError("closing direction is vertical; a top-down grasp needs a horizontal one")
     y /= norm
     z = np.array([0.0, 0.0, -1.0])
-    x = np.cross(y, z)
+    x = np.array([-y[1], y[0], 0.0])  # y x z, written out: np.cross takes 27 us, and the checked pick asks often
     T = np.eye(4)
     T[:3, :3] = np.column_stack([x, y, z])
     T[:3, 3] = p_base
