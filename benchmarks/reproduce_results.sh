@@ -218,6 +218,11 @@ $OGRG collect --out runs/data/train-rand-21 --scenes 2000 --seed 21 --grasps-per
 $OGRG collect --out runs/data/train-grasps-v2 --scenes 700 --seed 3 --grasps-per-scene 4 --protocol-share 0.5 --workers 2
 $PY benchmarks/adapt_from_trials.py --mgn-passes 4 --mix-sim runs/data/train-rand-21 runs/data/train-grasps-v2 \
   --out runs/adapt-b
+# the reduced run at the grasp step of b804d72: 100 trials, levels 0 and 100, a 600-scene randomized mix
+$OGRG collect --out runs/data/train-rand-21-600 --scenes 600 --seed 21 --grasps-per-scene 3 --protocol-share 0.5 \
+  --instructions-per-kind 2 --domain training --workers 2
+$PY benchmarks/adapt_from_trials.py --trials 100 --levels 0 100 --mgn-passes 4 \
+  --mix-sim runs/data/train-rand-21-600 runs/data/train-grasps-v2 --out runs/adapt-r
 # speed (the speed table of docs/results.md; this machine's speed varies between runs, so run them alternately to compare)
 $PY benchmarks/bench_model.py --frames 60
 $PY benchmarks/bench_model.py --frames 60 --views none
