@@ -54,9 +54,9 @@ INTERIOR_M = 0.02  # m: grasp centres at least this far inside the mask's edge..
 INTERIOR_SHARE = 0.7  # ...or, on a narrower object, this share of its deepest pixel's distance
 CANDIDATES = 20  # grasps checked for a free way down, best affordance first
 CANDIDATE_SPACING_PX = 4  # two candidates of one rotation are at least this far apart (L1)
-# The MGN's rotations are 30 degrees apart, so a box can lie up to 15 degrees off the nearest one and the open
-# fingers land on its long side: a blocked candidate is tried turned by these first (shifted validation cases,
-# seed 2000; experiments.md).
+# The MGN's rotations are 30 degrees apart, so the closing direction can lie up to 15 degrees off an object's side;
+# beside a neighbour (or within the check's clearance of the object's own corners) that blocks a grasp a small turn
+# frees: a blocked candidate is tried turned by these first (shifted validation cases, seed 2000; experiments.md).
 ANGLE_NUDGES_DEG = (7.5, -7.5, 15.0, -15.0)
 
 
