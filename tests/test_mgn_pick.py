@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -9,13 +10,20 @@ import pytest
 import torch
 from torch import nn
 
-from ogrg_robot.grasp.geometric import neighbour_cloud
+from ogrg_robot.grasp.geometric import CLEARANCE, ObjectPoints, hand_collisions, neighbour_cloud
 from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
 from ogrg_robot.model.config import preset_config
 from ogrg_robot.model.inference_config import InferenceConfig
-from ogrg_robot.model.mgn_grasp import INTERIOR_M, INTERIOR_SHARE, MGNGraspPredictor, mask_interior, ranked_grasps
+from ogrg_robot.model.mgn_grasp import (
+    INTERIOR_M,
+    INTERIOR_SHARE,
+    MGNGraspPredictor,
+    first_free,
+    mask_interior,
+    ranked_grasps,
+)
 from ogrg_robot.model.preprocess import Letterbox
-from ogrg_robot.perception import Grounding
+from ogrg_robot.perception import Grounding, PixelGrasp
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -147,3 +155,33 @@ def test_the_check_ignores_the_table_at_the_rigs_height():
     assert len(neighbour_cloud(frame, mask, table_z=0.0)) > 10 * box_pixels  # the table itself, as obstacles
     predictor = MGNGraspPredictor(Peaks({(160, 120, 0): 0.9, (160, 120, 3): 0.6}), CONFIG, table_z=0.10)
     assert predictor.predict(frame, Grounding(mask=mask)).angle == pytest.approx(math.radians(90))
+
+
+def _box(depth: np.ndarray, x: tuple[float, float], y: tuple[float, float], height: float) -> None:
+    """A box standing on the table, ``x`` and ``y`` its extent in metres from the image centre along u and v."""
+    z = TABLE_Z - height
+    u0, u1 = (int(round(INTR.cx + d * FX / z)) for d in x)
+    v0, v1 = (int(round(INTR.cy + d * FX / z)) for d in y)
+    depth[v0:v1, u0:u1] = z
+
+
+def test_when_every_grasp_is_blocked_the_one_that_only_grazes_beats_the_one_that_lands_on_something():
+    frame, mask = block_frame(neighbour=False)
+    depth = frame.depth.copy()
+    _box(depth, (0.045, 0.055), (-0.005, 0.005), 0.04)  # a 1 cm post where a finger closing along u lands
+    for side in (1, -1):  # two 4 cm walls just past the outer faces of fingers closing along v (7.0 cm out)
+        _box(depth, (-0.03, 0.03), tuple(sorted((side * 0.0705, side * 0.0745))), 0.04)
+    frame = RGBDFrame(rgb=frame.rgb, depth=depth, intrinsics=INTR, T_base_camera=T_BASE_CAMERA, timestamp=0.0)
+    cloud, block = neighbour_cloud(frame, mask), ObjectPoints(frame, mask).points
+    onto_post = PixelGrasp(u=160.0, v=120.0, angle=0.0, width=0.08, depth=TABLE_Z - 0.03)
+    between_walls = dataclasses.replace(onto_post, angle=math.pi / 2)
+
+    def met(grasp: PixelGrasp, clearance: float = CLEARANCE) -> int:
+        return hand_collisions(grasp, frame, cloud, block, clearance=clearance)
+
+    # Both blocked within the clearance, the grazing one by more points; only the other would collide.
+    assert met(between_walls) > met(onto_post) > 0
+    assert met(between_walls, clearance=0.0) == 0 and met(onto_post, clearance=0.0) > 0
+    assert first_free([onto_post, between_walls], frame, mask, nudges_deg=()) is between_walls
+    picked = first_free([onto_post, between_walls], frame, mask)  # the turned ones come down on the walls or post
+    assert picked is between_walls

@@ -202,8 +202,9 @@ def neighbour_cloud(frame: RGBDFrame, mask: np.ndarray, hand: HandGeometry = PAN
 
 def hand_collisions(grasp: PixelGrasp, frame: RGBDFrame, cloud: np.ndarray, object_points: np.ndarray,
                     hand: HandGeometry = PANDA_HAND, table_z: float = 0.0,
-                    depth_into_object: float = FINGER_DEPTH_M) -> int:
-    """How many points the open fingers or the hand would meet going down to ``grasp`` (0: a free way down).
+                    depth_into_object: float = FINGER_DEPTH_M, clearance: float = CLEARANCE) -> int:
+    """How many points the open fingers or the hand, grown by ``clearance`` on every side, would meet going down
+    to ``grasp`` (0: a free way down).
 
     ``cloud``: the neighbours' points (neighbour_cloud); the fingers must land beside the object
     itself too (``object_points``), while the hand passes over it.
@@ -211,7 +212,7 @@ def hand_collisions(grasp: PixelGrasp, frame: RGBDFrame, cloud: np.ndarray, obje
     h = hand
     T = grasp_pose_in_base(grasp, frame.intrinsics, frame.T_base_camera, table_z=table_z,
                            depth_into_object=depth_into_object)
-    c = CLEARANCE
+    c = clearance
 
     def tool(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = (points - T[:3, 3]) @ T[:3, :3]

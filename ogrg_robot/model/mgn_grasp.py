@@ -163,8 +163,12 @@ def ranked_grasps(a: np.ndarray, region: np.ndarray, count: int,
 
 def first_free(grasps: list[PixelGrasp], frame: RGBDFrame, mask: np.ndarray, table_z: float = 0.0,
                nudges_deg: tuple[float, ...] = ANGLE_NUDGES_DEG) -> PixelGrasp:
-    """The first grasp whose open hand meets nothing going down (the geometric check), each blocked one tried
-    turned by ``nudges_deg`` before the next; else the least blocked of all tried."""
+    """The first grasp whose open hand meets nothing going down (the geometric check, with its clearance), each
+    blocked one tried turned by ``nudges_deg`` before the next; else the least blocked of all tried.
+
+    Least blocked: the fewest points met by the hand itself (no clearance: where it would collide), then the
+    fewest within the clearance. In clutter, and in the noisier views of a tilted camera, every candidate is often
+    blocked within the clearance; counting those points alone took grazes for collisions (docs/experiments.md)."""
     from ogrg_robot.grasp.geometric import PANDA_HAND, ObjectPoints, hand_collisions, neighbour_cloud
 
     cloud = neighbour_cloud(frame, mask, PANDA_HAND, table_z)
@@ -177,7 +181,8 @@ def first_free(grasps: list[PixelGrasp], frame: RGBDFrame, mask: np.ndarray, tab
             blocked.append(hand_collisions(turned, frame, cloud, object_points, PANDA_HAND, table_z))
             if blocked[-1] == 0:
                 return turned
-    return tried[int(np.argmin(blocked))]
+    collisions = [hand_collisions(g, frame, cloud, object_points, PANDA_HAND, table_z, clearance=0.0) for g in tried]
+    return tried[min(range(len(tried)), key=lambda i: (collisions[i], blocked[i]))]
 
 
 def load_predictor(path: str | Path, device: str | torch.device = "cpu", expect: str | None = None, *,
