@@ -207,6 +207,7 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
                            recording_path=str(recorder.path) if recorder is not None else None)
     if services.ledger is not None and outcome.recording_path:
         services.ledger.update(trial_id, recording_path=outcome.recording_path)
+    named_in_simulation: int | None = None  # the instance a simulated truth says the grasp is for, once it moves
     try:
         if recorder is not None:
             recorder.log_instruction(instruction, instruction_kind)
@@ -266,6 +267,8 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
         # The gripper is watched while it holds: a lost valve link stops the arm and aborts with what was lost.
         with phases("execute"), GripWatch(rig.arm, rig.gripper) as watch:
             truth = rig.truth
+            if truth is not None:
+                named_in_simulation = expected
             lifted = execute_plan(plan, watch.arm, rig.gripper, lifted=truth.lifted if truth is not None else None,
                                   stop_at_verify=until_verify, recorder=recorder, before_release=before_release)
         if rig.truth is not None and expected is not None:
@@ -275,6 +278,10 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
         _abort(rig, services, outcome, phases, interruption_reason(exc), recorder)
         raise
     except DriverError as exc:
+        if named_in_simulation is not None and rig.truth is not None:
+            # A grasp the arm stopped on (a finger blocked on the way down) is a failed grasp, and the simulation
+            # knows it: the label the MGN learns from trials (``ogrg trials label --from-truth``) must say so.
+            outcome.grasp_success = named_in_simulation in rig.truth.lifted()
         _abort(rig, services, outcome, phases, f"driver error: {exc}", recorder)
         raise TrialAborted(str(exc), outcome) from exc
     except OgrgError as exc:  # bad input found before any motion: the row says why

@@ -209,3 +209,49 @@ def test_lerobot_export_reads_back_against_the_v3_schema(trials_dir, tmp_path):
 
     rgb = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1]
     assert np.array_equal(rgb, read_trial(ledger.get(right)["recording_path"]).frame.rgb)
+
+
+class FixedGrasp:
+    """A grasp predictor that always answers one grasp (as an MGN would, blocked on this scene)."""
+
+    name = "fixed"
+
+    def __init__(self, grasp):
+        self.grasp = grasp
+
+    def predict(self, frame, grounding):
+        return self.grasp
+
+
+def test_a_grasp_blocked_on_the_way_down_is_labelled_failed_from_truth_and_exported_as_a_negative(tmp_path):
+    # The sugar box beside a soup can of tests/test_checked_pick_turns.py: closing 15 degrees off the box's short
+    # side, one open finger comes down on the can and the simulated arm is stopped.
+    from test_checked_pick_turns import _scene, _seen
+
+    from ogrg_robot.loop import TrialAborted
+    from ogrg_robot.sim.rig import open_sim_rig
+
+    rig = open_sim_rig(sim_config())
+    ledger = Ledger(tmp_path / "ledger.sqlite")
+    try:
+        _, _, blocked, _ = _seen(rig)
+        rig.world.start_case(_scene(), np.asarray(rig.config.home_q))
+
+        def factory(trial_id, metadata):
+            return TrialRecorder(tmp_path / "recordings" / f"{trial_id}.rrd", trial_id, metadata)
+
+        services = Services(grounder=OracleGrounder(rig.truth), predictor=FixedGrasp(blocked),
+                            kinematics=ArmKinematics(), ledger=ledger, recorder_factory=factory)
+        with pytest.raises(TrialAborted, match="blocked") as aborted:
+            run_trial(rig, services, "pass me the sugar box")
+    finally:
+        rig.close()
+    trial_id = aborted.value.outcome.trial_id
+    assert ledger.get(trial_id)["status"] == "aborted"
+    row = lab.label_from_truth(ledger, trial_id)
+    assert row["grounding_correct"] is True and row["grasp_success"] is False  # a failed grasp, not "unknown"
+    out = tmp_path / "export"
+    assert export_trials(ledger.rows(), out).written == 1
+    with np.load(out / "scene_000000.npz") as scene:
+        (u, v, _, label, _), = scene["grasps"]
+    assert label == 0.0 and (u, v) == pytest.approx((blocked.u, blocked.v))
