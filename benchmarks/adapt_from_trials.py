@@ -15,11 +15,11 @@ shifted benchmark 30-38). Steps, each skipped when its output exists (rerun to r
     python benchmarks/adapt_from_trials.py [--trials 200] [--levels 0 50 100 200] [--cases 300] [--out runs/adapt]
         [--mix-sim DIR ...] [--rga-steps 300] [--mgn-steps 600 | --mgn-passes P] [--mgn-lr 2.5e-4]
 
-A run's defaults are the first recipe's; the figures in docs/results.md are the second's (`--mgn-passes 4 --mix-sim
-runs/data/train-rand-21 runs/data/train-grasps-v2 --out runs/adapt-b`). Another recipe wants its own --out (the
-trials can be shared: copy OUT/trials and OUT/n0).
+A run's defaults are the first recipe's; the newest figures in docs/results.md are `--mgn-passes 4 --mix-sim
+runs/data/train-rand-21-600 runs/data/train-grasps-v2 --out runs/adapt-e` (older ones: the same with train-rand-21).
+Another recipe wants its own --out (the trials can be shared: copy OUT/trials and OUT/n0).
 
-About 50 minutes on two cores (trials ~15 min, each level's fine-tune ~3 min and its two evaluations ~6 min).
+About 30 minutes on two idle cores (trials ~4 min, each level's fine-tune ~3 min and its two evaluations ~4 min).
 """
 
 from __future__ import annotations
@@ -141,7 +141,7 @@ def main() -> None:
     print(f"{len(rows)} labelled trials: {sum(bool(r['grasp_success']) for r in rows)} lifted, "
           f"{sum(bool(r['grounding_correct']) for r in rows)} grounded")
 
-    from trials.export import export_trials
+    from trials.export import MANIFEST, export_trials
 
     results = []
     for n in args.levels:
@@ -150,7 +150,7 @@ def main() -> None:
         rga, mgn = WEIGHTS / "ogrg-tiny-rga.safetensors", WEIGHTS / "mgn-tiny.safetensors"
         if n:
             export = level / "export"
-            if not (export / "manifest.json").exists():
+            if not (export / MANIFEST).exists():
                 export_trials(rows[:n], export)
             rga, mgn = level / "rga.safetensors", level / "mgn.safetensors"
             if not rga.exists():

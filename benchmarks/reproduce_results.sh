@@ -223,9 +223,9 @@ $OGRG collect --out runs/data/train-rand-21-600 --scenes 600 --seed 21 --grasps-
   --instructions-per-kind 2 --domain training --workers 2
 $PY benchmarks/adapt_from_trials.py --trials 100 --levels 0 100 --mgn-passes 4 \
   --mix-sim runs/data/train-rand-21-600 runs/data/train-grasps-v2 --out runs/adapt-r
-# the whole recipe at the grasp step of f8ce289 (the least-blocked fallback), with the 600-scene randomized mix
+# the whole recipe at the grasp step of f8ce289 with the blocked descents labelled (806dc83), the 600-scene mix
 $PY benchmarks/adapt_from_trials.py --mgn-passes 4 --mix-sim runs/data/train-rand-21-600 runs/data/train-grasps-v2 \
-  --out runs/adapt-d
+  --out runs/adapt-e
 # speed (the speed table of docs/results.md; this machine's speed varies between runs, so run them alternately to compare)
 $PY benchmarks/bench_model.py --frames 60
 $PY benchmarks/bench_model.py --frames 60 --views none
