@@ -216,7 +216,7 @@ def instrument(s: Bench) -> None:
     t.wrap(mgn_grasp, "ranked_grasps", "ranked grasps")
     t.wrap(mgn_grasp, "first_free", "checked pick (hand collisions)")
     t.wrap(geometric, "neighbour_cloud", "neighbour cloud")
-    t.wrap(geometric, "hand_collisions", "hand collision test")
+    t.wrap(geometric, "hand_collision_counts", "hand collision test")
 
 
 @dataclass

@@ -209,23 +209,35 @@ def hand_collisions(grasp: PixelGrasp, frame: RGBDFrame, cloud: np.ndarray, obje
     ``cloud``: the neighbours' points (neighbour_cloud); the fingers must land beside the object
     itself too (``object_points``), while the hand passes over it.
     """
+    (count,) = hand_collision_counts(grasp, frame, cloud, object_points, hand, table_z, depth_into_object,
+                                     (clearance,))
+    return count
+
+
+def hand_collision_counts(grasp: PixelGrasp, frame: RGBDFrame, cloud: np.ndarray, object_points: np.ndarray,
+                          hand: HandGeometry = PANDA_HAND, table_z: float = 0.0,
+                          depth_into_object: float = FINGER_DEPTH_M,
+                          clearances: tuple[float, ...] = (CLEARANCE,)) -> tuple[int, ...]:
+    """``hand_collisions`` at each of ``clearances``, the points moved into the tool's frame once."""
     h = hand
     T = grasp_pose_in_base(grasp, frame.intrinsics, frame.T_base_camera, table_z=table_z,
                            depth_into_object=depth_into_object)
-    c = clearance
 
     def tool(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = (points - T[:3, 3]) @ T[:3, :3]
         return np.abs(p[:, 0]), np.abs(p[:, 1]), p[:, 2]
 
-    def fingers(x, y, z) -> np.ndarray:
+    def fingers(x, y, z, c: float) -> np.ndarray:
         return (x <= h.finger_half_width + c) & (y >= h.finger_inner - c) & (y <= h.finger_outer + c) \
             & (z <= h.fingertip_depth + c)
 
-    x, y, z = tool(cloud)
-    under_hand = (x <= h.hand_half_width + c) & (y <= h.hand_half_length + c) & (z <= -h.hand_height + c)
-    count = int(np.count_nonzero(fingers(x, y, z) | under_hand))
-    return count + int(np.count_nonzero(fingers(*tool(object_points))))
+    (x, y, z), on_object = tool(cloud), tool(object_points)
+    counts = []
+    for c in clearances:
+        under_hand = (x <= h.hand_half_width + c) & (y <= h.hand_half_length + c) & (z <= -h.hand_height + c)
+        counts.append(int(np.count_nonzero(fingers(x, y, z, c) | under_hand))
+                      + int(np.count_nonzero(fingers(*on_object, c))))
+    return tuple(counts)
 
 
 def _surface_depth(depth: np.ndarray, mask: np.ndarray, u: int, v: int) -> float | None:

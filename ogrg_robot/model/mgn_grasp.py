@@ -169,20 +169,21 @@ def first_free(grasps: list[PixelGrasp], frame: RGBDFrame, mask: np.ndarray, tab
     Least blocked: the fewest points met by the hand itself (no clearance: where it would collide), then the
     fewest within the clearance. In clutter, and in the noisier views of a tilted camera, every candidate is often
     blocked within the clearance; counting those points alone took grazes for collisions (docs/experiments.md)."""
-    from ogrg_robot.grasp.geometric import PANDA_HAND, ObjectPoints, hand_collisions, neighbour_cloud
+    from ogrg_robot.grasp.geometric import CLEARANCE, PANDA_HAND, ObjectPoints, hand_collision_counts, neighbour_cloud
 
     cloud = neighbour_cloud(frame, mask, PANDA_HAND, table_z)
     object_points = ObjectPoints(frame, mask).points
-    tried, blocked = [], []
+    tried, met = [], []  # met: (points met without the clearance, within it)
     for g in grasps:
         for turn in (0.0, *nudges_deg):
             turned = dataclasses.replace(g, angle=g.angle + np.radians(turn)) if turn else g
-            tried.append(turned)
-            blocked.append(hand_collisions(turned, frame, cloud, object_points, PANDA_HAND, table_z))
-            if blocked[-1] == 0:
+            within, without = hand_collision_counts(turned, frame, cloud, object_points, PANDA_HAND, table_z,
+                                                    clearances=(CLEARANCE, 0.0))
+            if within == 0:
                 return turned
-    collisions = [hand_collisions(g, frame, cloud, object_points, PANDA_HAND, table_z, clearance=0.0) for g in tried]
-    return tried[min(range(len(tried)), key=lambda i: (collisions[i], blocked[i]))]
+            tried.append(turned)
+            met.append((without, within))
+    return tried[min(range(len(tried)), key=met.__getitem__)]
 
 
 def load_predictor(path: str | Path, device: str | torch.device = "cpu", expect: str | None = None, *,
