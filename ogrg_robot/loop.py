@@ -271,8 +271,8 @@ def run_trial(rig: Rig, services: Services, instruction: str, *, dry_run: bool =
                 named_in_simulation = expected
             lifted = execute_plan(plan, watch.arm, rig.gripper, lifted=truth.lifted if truth is not None else None,
                                   stop_at_verify=until_verify, recorder=recorder, before_release=before_release)
-        if rig.truth is not None and expected is not None:
-            outcome.grasp_success = expected in lifted
+        if named_in_simulation is not None:
+            outcome.grasp_success = named_in_simulation in lifted
         return _finish(services, outcome, phases, "done", None)
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP under ``signals.stop_signals_as_interrupt``
         _abort(rig, services, outcome, phases, interruption_reason(exc), recorder)
