@@ -15,12 +15,20 @@ from torch import nn
 from ogrg_robot import language
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
-from ogrg_robot.language.query import Relation
+from ogrg_robot.language.query import Cell, Extreme, Relation
 from ogrg_robot.model.backbones import load_tokenizer
 from ogrg_robot.model.config import preset_config
 from ogrg_robot.model.inference import OGRGGrounder, TextScores
 from ogrg_robot.model.inference_config import INFERENCE_SETTINGS
-from ogrg_robot.model.routes import generator_like, network_text, noun_texts, plain_texts, route, widened_route
+from ogrg_robot.model.routes import (
+    candidate_texts,
+    generator_like,
+    network_text,
+    noun_texts,
+    plain_texts,
+    route,
+    widened_route,
+)
 from ogrg_robot.model.views import with_views
 from ogrg_robot.sim import catalog, scenes
 
@@ -79,6 +87,10 @@ def bare_grounder(relations: str | None = None) -> OGRGGrounder:
     return OGRGGrounder(nn.Identity(), None, config, inference=InferenceConfig(relations=relations))
 
 
+def positioned(way) -> bool:
+    return way.kind == "text" and way.query is not None and isinstance(way.query.where, (Cell, Extreme))
+
+
 def small_frame() -> RGBDFrame:
     return RGBDFrame(rgb=np.zeros((24, 32, 3), np.uint8), depth=np.full((24, 32), 0.8, np.float32),
                      intrinsics=CameraIntrinsics(40, 40, 16, 12, 32, 24), T_base_camera=np.eye(4), timestamp=0.0)
@@ -98,10 +110,13 @@ def test_every_generated_instruction_reaches_the_network_as_before():
         grounder.ground_scored(frame, ins.text, scorer)
         before = calls_before_spoken_language(ins.text)
         assert scorer.calls[: len(before)] == before, ins.text
-        if len(scorer.calls) > len(before):  # only after nothing was found for a bare "block": is it a wooden one?
+        after = scorer.calls[len(before):]
+        if after and positioned(way):  # nothing lit for "the leftmost cup": the noun's regions are asked for
+            assert after.pop(0) == list(candidate_texts(way.query)), ins.text
+        if after:  # only after nothing was found for a bare "block": is it a wooden one?
             wider = widened_route(way)
             assert wider is not None and way.query is not None, ins.text
-            assert scorer.calls[len(before)] == list(plain_texts(way.query.noun)), ins.text
+            assert after[0] == list(plain_texts(way.query.noun)), ins.text
         kinds[ins.kind] = kinds.get(ins.kind, 0) + 1
     assert set(kinds) == set(language.KINDS) and min(kinds.values()) > 300, kinds  # sampled widely
 
@@ -237,6 +252,27 @@ def test_an_ordinal_beyond_the_candidates_falls_back_on_the_network():
     s.lit["the fourth cup from the left"] = ["far"]  # what the network would make of the whole text
     assert s.ground("the fourth cup from the left") == "far"
     assert s.calls == [["the cup"], ["the fourth cup from the left"]]
+
+
+def test_a_position_the_network_lit_nothing_for_picks_among_the_nouns_regions():
+    s = three_cups()  # "the cup" lights all three; "the leftmost cup" (a generator's text) lights nothing
+    assert route("the leftmost cup").kind == "text"
+    assert s.ground("the leftmost cup") == "far"  # left = +y: far (0.10), near (0.05), middle (-0.02)
+    assert s.calls == [["the leftmost cup"], ["the cup"]]
+    assert s.ground("the cup in the lower right of the workspace") == "middle"
+
+
+@pytest.mark.parametrize("side", [0.05, 0.14])  # one cup; a blob the size of several, cut into parts
+def test_one_region_is_no_choice_among_look_alikes_so_it_refuses(side):
+    s = Scene()
+    s.add("only", 0.56, 0.05, side=side, texts=("the cup",))
+    if side > 0.1:
+        candidates = bare_grounder()._candidates(s.frame, [("the cup", s.scores(s.frame, ["the cup"]).scores[0])],
+                                                 [], True, 0.0)
+        assert len(candidates) > 1  # the cutter's parts, in one place
+    g = bare_grounder().ground_scored(s.frame, "the leftmost cup", s.scores)
+    assert g.empty
+    assert s.calls[-2:] == [["the leftmost cup"], ["the cup"]]
 
 
 def test_superlatives_measure_height_and_size_from_depth():

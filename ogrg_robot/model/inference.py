@@ -8,7 +8,8 @@ its reference and its target's noun, the relation applied to their positions (``
 people say ("the cup closest to me", "the second bottle from the left", "the tallest box", "between A and B",
 "the fruit"): the noun's regions (``regions``) scored by the language's predicates. Which way an instruction
 takes, and the texts the network is asked, is ``routes.route``: the generator's instructions take the ways they
-always took, with the same texts. The flipped
+always took, with the same texts; only where the network's mask of such an instruction is empty does its
+position ("the leftmost cup", "the cup in the upper right") pick among two or more of the noun's regions. The flipped
 test-time views are a wrapper around this grounder (``views.FlipViewsGrounder``), which scores every view in one
 batch and hands the averaged scores to ``ground_scored``. An RGS model also fills ``Grounding.maps`` at the
 frame's size:
@@ -35,7 +36,7 @@ from ogrg_robot import language
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.grasp.geometric import mask_position
 from ogrg_robot.hardware import RGBDFrame
-from ogrg_robot.language.query import Between, Relation
+from ogrg_robot.language.query import Between, Cell, Extreme, Relation
 from ogrg_robot.model.bf16 import precision
 from ogrg_robot.model.config import OGRGConfig
 from ogrg_robot.model.inference_config import DEFAULT_INFERENCE, InferenceConfig
@@ -53,6 +54,7 @@ from ogrg_robot.model.routes import Route, candidate_texts, noun_texts, plain_te
 from ogrg_robot.perception import Grounding
 
 MIN_REGION_SHARE = 2.5e-4  # of the frame: a smaller region of the noun's mask is a speck, not a candidate
+FALLBACK_CANDIDATES = 2  # the noun's regions a position needs to pick from when the whole instruction lit nothing
 
 # How likeliest_region scores each region (InferenceConfig.region_rule).
 REGION_SCORES = {"mean": ndimage.mean, "mass": ndimage.sum}
@@ -193,11 +195,21 @@ class OGRGGrounder:
             found = self._ground_geometric(frame, way, scores)
             if found is not None:
                 return found
-        return self._ground_text(frame, way.text, scores)
+        found = self._ground_text(frame, way.text, scores)
+        positioned = way.query is not None and isinstance(way.query.where, (Cell, Extreme))
+        if found.empty and way.kind == "text" and positioned:
+            # The network lights nothing for the whole instruction (on a camera it never saw it hesitates between
+            # look-alikes, and an adapted model more so than at its nouns): the position picks among the noun's
+            # regions. One region (or one cut in parts) is no choice among look-alikes, so that refuses as before.
+            picked = self._ground_geometric(frame, way, scores, least=FALLBACK_CANDIDATES)
+            if picked is not None:
+                return picked
+        return found
 
-    def _ground_geometric(self, frame: RGBDFrame, way: Route, scores: Scorer) -> Grounding | None:
+    def _ground_geometric(self, frame: RGBDFrame, way: Route, scores: Scorer, least: int = 1) -> Grounding | None:
         """The candidate among the noun's regions that the query's position or relation names (the surest
-        region when it says none); None when a reference or every candidate finds nothing (the text route then)."""
+        region when it says none); None when a reference finds nothing or the noun's candidates lie in fewer than
+        ``least`` separate places (the text route then)."""
         query = way.query
         assert query is not None
         where = query.where
@@ -232,7 +244,7 @@ class OGRGGrounder:
             reference_masks.append(mask)
             p_refs.append((float(p[0]), float(p[1])))
         found = self._candidates(frame, list(zip(nouns[-1], maps[-1])), reference_masks, objects, table_z)
-        if not found:
+        if separate_places(found) < least:
             return None
         fits = fit_scores(query, found, p_refs, frame, table_z)
         if fits is None:
@@ -329,3 +341,10 @@ def load_grounder(path: str | Path, device: str | torch.device = "cpu", expect: 
     model, config = load_ogrg(path, expect=expect, device=device)
     return OGRGGrounder(model, load_tokenizer(config.text), config, device=device,
                         check_instruction=check_instruction, inference=inference, backend=backend)
+
+
+def separate_places(found: list[Region]) -> int:
+    """How many separate places the candidates cover: the parts one region was cut into count once."""
+    if not found:
+        return 0
+    return int(ndimage.label(np.any([c.mask for c in found], axis=0), structure=np.ones((3, 3), dtype=bool))[1])

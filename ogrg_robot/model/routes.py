@@ -11,10 +11,12 @@
                 or none: the network grounds each category the noun stands for, the regions are pooled and the
                 position (or the surest region) picks one
 
-Every route but "text" falls back on the text route when it finds nothing to score. With
+Every route but "text" falls back on the text route when it finds nothing to score; the text route, where the
+network lights nothing for an instruction with a workspace position ("the leftmost cup", "the cup in the upper
+right"), falls back on the noun's regions picked by that position, given two or more. With
 ``relations == "network"`` (the paper's) every instruction takes the text route with its raw text. The generator's
-instructions (``language.generate``) keep exactly the route and the texts they had: tests/test_spoken_grounding.py
-samples it over seeded scenes.
+instructions (``language.generate``) keep exactly the route and the texts they had, the fallback coming only after
+those: tests/test_spoken_grounding.py samples it over seeded scenes.
 """
 
 from __future__ import annotations
