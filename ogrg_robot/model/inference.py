@@ -198,9 +198,9 @@ class OGRGGrounder:
         found = self._ground_text(frame, way.text, scores)
         positioned = way.query is not None and isinstance(way.query.where, (Cell, Extreme))
         if found.empty and way.kind == "text" and positioned:
-            # The network lights nothing for the whole instruction (on a camera it never saw it hesitates between
-            # look-alikes, and an adapted model more so than at its nouns): the position picks among the noun's
-            # regions. One region (or one cut in parts) is no choice among look-alikes, so that refuses as before.
+            # The network lit nothing for the whole instruction (on a camera it never saw, it can light a noun's
+            # look-alikes and none of them for "the leftmost ..."): the position picks among the noun's regions.
+            # One region (or one cut in parts) is no choice among look-alikes, so that refuses as before.
             picked = self._ground_geometric(frame, way, scores, least=FALLBACK_CANDIDATES)
             if picked is not None:
                 return picked
@@ -244,7 +244,7 @@ class OGRGGrounder:
             reference_masks.append(mask)
             p_refs.append((float(p[0]), float(p[1])))
         found = self._candidates(frame, list(zip(nouns[-1], maps[-1])), reference_masks, objects, table_z)
-        if separate_places(found) < least:
+        if not found or (least > 1 and separate_places(found) < least):
             return None
         fits = fit_scores(query, found, p_refs, frame, table_z)
         if fits is None:
