@@ -16,7 +16,8 @@ shifted benchmark 30-38). Steps, each skipped when its output exists (rerun to r
         [--mix-sim DIR ...] [--rga-steps 300] [--mgn-steps 600 | --mgn-passes P] [--mgn-lr 2.5e-4]
 
 A run's defaults are the first recipe's; the newest figures in docs/results.md are `--mgn-passes 4 --mix-sim
-runs/data/train-rand-21-600 runs/data/train-grasps-v2 --out runs/adapt-e` (older ones: the same with train-rand-21).
+runs/data/train-rand-21-600 runs/data/train-grasps-v2 --out runs/adapt-g` (4bfe335; adapt-e: the same at 806dc83;
+older ones: the same with train-rand-21).
 Another recipe wants its own --out (the trials can be shared: copy OUT/trials and OUT/n0).
 
 About 30 minutes on two idle cores (trials ~4 min, each level's fine-tune ~3 min and its two evaluations ~4 min).

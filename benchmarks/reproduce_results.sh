@@ -226,6 +226,9 @@ $PY benchmarks/adapt_from_trials.py --trials 100 --levels 0 100 --mgn-passes 4 \
 # the whole recipe at the grasp step of f8ce289 with the blocked descents labelled (806dc83), the 600-scene mix
 $PY benchmarks/adapt_from_trials.py --mgn-passes 4 --mix-sim runs/data/train-rand-21-600 runs/data/train-grasps-v2 \
   --out runs/adapt-e
+# the same at 4bfe335 (the grounder's fallback for a positioned instruction the network lights nothing for)
+$PY benchmarks/adapt_from_trials.py --mgn-passes 4 --mix-sim runs/data/train-rand-21-600 runs/data/train-grasps-v2 \
+  --out runs/adapt-g
 # speed (the speed table of docs/results.md; this machine's speed varies between runs, so run them alternately to compare)
 $PY benchmarks/bench_model.py --frames 60
 $PY benchmarks/bench_model.py --frames 60 --views none
