@@ -259,7 +259,7 @@ def test_a_position_the_network_lit_nothing_for_picks_among_the_nouns_regions():
     assert route("the leftmost cup").kind == "text"
     assert s.ground("the leftmost cup") == "far"  # left = +y: far (0.10), near (0.05), middle (-0.02)
     assert s.calls == [["the leftmost cup"], ["the cup"]]
-    assert s.ground("the cup in the lower right of the workspace") == "middle"
+    assert s.ground("pass the rightmost cup") == "middle"
 
 
 @pytest.mark.parametrize("side", [0.05, 0.14])  # one cup; a blob the size of several, cut into parts
