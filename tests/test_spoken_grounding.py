@@ -15,7 +15,7 @@ from torch import nn
 from ogrg_robot import language
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.hardware import CameraIntrinsics, RGBDFrame
-from ogrg_robot.language.query import Cell, Extreme, Relation
+from ogrg_robot.language.query import Relation
 from ogrg_robot.model.backbones import load_tokenizer
 from ogrg_robot.model.config import preset_config
 from ogrg_robot.model.inference import OGRGGrounder, TextScores
@@ -26,6 +26,7 @@ from ogrg_robot.model.routes import (
     network_text,
     noun_texts,
     plain_texts,
+    positioned,
     route,
     widened_route,
 )
@@ -85,10 +86,6 @@ def bare_grounder(relations: str | None = None) -> OGRGGrounder:
 
     config = preset_config("tiny", "rga", image_size=64)
     return OGRGGrounder(nn.Identity(), None, config, inference=InferenceConfig(relations=relations))
-
-
-def positioned(way) -> bool:
-    return way.kind == "text" and way.query is not None and isinstance(way.query.where, (Cell, Extreme))
 
 
 def small_frame() -> RGBDFrame:

@@ -36,7 +36,7 @@ from ogrg_robot import language
 from ogrg_robot.errors import OgrgError
 from ogrg_robot.grasp.geometric import mask_position
 from ogrg_robot.hardware import RGBDFrame
-from ogrg_robot.language.query import Between, Cell, Extreme, Relation
+from ogrg_robot.language.query import Between, Relation
 from ogrg_robot.model.bf16 import precision
 from ogrg_robot.model.config import OGRGConfig
 from ogrg_robot.model.inference_config import DEFAULT_INFERENCE, InferenceConfig
@@ -50,7 +50,15 @@ from ogrg_robot.model.regions import (
     same_object,
     table_height,
 )
-from ogrg_robot.model.routes import Route, candidate_texts, noun_texts, plain_texts, route, widened_route
+from ogrg_robot.model.routes import (
+    Route,
+    candidate_texts,
+    noun_texts,
+    plain_texts,
+    positioned,
+    route,
+    widened_route,
+)
 from ogrg_robot.perception import Grounding
 
 MIN_REGION_SHARE = 2.5e-4  # of the frame: a smaller region of the noun's mask is a speck, not a candidate
@@ -196,8 +204,7 @@ class OGRGGrounder:
             if found is not None:
                 return found
         found = self._ground_text(frame, way.text, scores)
-        positioned = way.query is not None and isinstance(way.query.where, (Cell, Extreme))
-        if found.empty and way.kind == "text" and positioned:
+        if found.empty and positioned(way):
             # The network lit nothing for the whole instruction (on a camera it never saw, it can light a noun's
             # look-alikes and none of them for "the leftmost ..."): the position picks among the noun's regions.
             # One region (or one cut in parts) is no choice among look-alikes, so that refuses as before.

@@ -165,6 +165,12 @@ def route(instruction: str, relations: str = "geometric") -> Route:
     return Route("text", said, query)
 
 
+def positioned(way: Route) -> bool:
+    """A text route whose instruction names a workspace position ("the leftmost cup", "the cup in the upper
+    right"): where the network lights nothing for it, the position picks among the noun's regions instead."""
+    return way.kind == "text" and way.query is not None and isinstance(way.query.where, (Cell, Extreme))
+
+
 def network_text(instruction: str, relations: str = "geometric") -> str | None:
     """The one text the network grounds for ``instruction`` (None: it is grounded from its nouns' regions)."""
     r = route(instruction, relations)
