@@ -90,8 +90,11 @@ def test_a_grasp_on_the_mask_edge_gives_way_to_one_inside():
     assert edge.u < 145
     inside = MGNGraspPredictor(model, CONFIG).predict(frame, Grounding(mask=mask))
     assert abs(inside.u - 160) <= 2 and abs(inside.v - 118) <= 2
-    # At 60 degrees the open fingers graze the square block's corners: the check turns the grasp towards its side.
-    assert inside.angle == pytest.approx(math.radians(60 + 7.5))
+    # Centred on the block's top (grasp.centring), the open fingers clear its corners at 60 degrees.
+    assert inside.angle == pytest.approx(math.radians(60))
+    # 2 px off its middle they graze a corner: the check turns the grasp towards the block's side.
+    off_middle = dataclasses.replace(inside, u=159.0, v=117.0, depth=float(frame.depth[117, 159]))
+    assert first_free([off_middle], frame, mask).angle == pytest.approx(math.radians(60 + 7.5))
 
 
 def test_the_interior_is_a_distance_inside_the_edge_or_the_middle_of_a_thin_object():

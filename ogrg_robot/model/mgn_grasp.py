@@ -5,8 +5,10 @@ affordances A (pixel and rotation k; angle = k * 30 degrees) picked by ``Inferen
     "checked"  (default) the best-scoring of up to CANDIDATES distinct grasps on the mask's
                interior (INTERIOR_M inside its edge, or INTERIOR_SHARE of the deepest pixel's
                distance on a narrower object) whose open hand meets nothing on the way down
-               (the geometric baseline's check on the depth image); a blocked candidate is tried
-               turned by ANGLE_NUDGES_DEG before the next one; if none is free, the least blocked
+               (the geometric baseline's check on the depth image), each first moved across the
+               object to the middle of its top (grasp.centring: a tilted camera's mask lies towards
+               it); a blocked candidate is tried turned by ANGLE_NUDGES_DEG before the next one; if
+               none is free, the least blocked
     "argmax"   the paper's rule: the argmax over the whole mask
 Depth from the frame at that pixel, else the median of valid depths nearby, else in the mask; width =
 the fixed opening l* (config.mgn.opening_width). ``maps={"affordance": A}`` with A (N, H, W) at the frame's size.
@@ -121,6 +123,12 @@ class MGNGraspPredictor:
             grasps.append(PixelGrasp(u=float(u), v=float(v), angle=float(k) * self.config.mgn.angle_step,
                                      width=self.config.mgn.opening_width, depth=z, quality=float(a[k, v, u]),
                                      maps={"affordance": a}))
+        if self.pick == "checked":
+            from ogrg_robot.grasp.centring import centre_on_top
+            from ogrg_robot.grasp.geometric import ObjectPoints
+
+            seen = ObjectPoints(frame, mask)
+            grasps = [centre_on_top(g, frame, seen.points, seen.pixels, self.table_z) for g in grasps]
         if len(grasps) <= 1:
             return grasps[0] if grasps else None
         return first_free(grasps, frame, mask, self.table_z)
