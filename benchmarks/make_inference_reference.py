@@ -11,8 +11,9 @@ from a copy of that commit's tree (``git archive 0d35308 | tar -x -C /tmp/orig``
         --out tests/data/inference_reference.npz [--frames 100] [--seed 0] [--threads 1]
 
 and again at b804d72, whose grasp step answers differently on purpose (the finger depth, the checked pick's
-turns), at f8ce289 (the checked pick's least-blocked fallback) and at 4bfe335 (a positioned instruction the network
-lights nothing for picked among the noun's regions: one frame of the 100 moved), each from a clean checkout of it:
+turns), at f8ce289 (the checked pick's least-blocked fallback), at 4bfe335 (a positioned instruction the network
+lights nothing for picked among the noun's regions: one frame of the 100 moved) and at 92f04e8 (the checked pick's
+candidates centred on the object's top), each from a clean checkout of it:
 ``python benchmarks/make_inference_reference.py``.
 """
 

@@ -5,8 +5,9 @@ flipped views, geometric relations, the checked MGN pick) on 100 frames of the s
 benchmarks/make_inference_reference.py from the code before the speed work (commit 0d35308), and recorded again at
 b804d72 after two intended changes of the grasp step (the masks the same; of the 99 grasps, 17 moved with the finger
 depth of ab66ac8, whose hand check looks 1.5 cm down instead of 2.5, and 45 more with the checked pick's turns of
-b804d72), at f8ce289 (5 grasps moved with the checked pick's least-blocked fallback) and at 4bfe335 (one mask, an
-instruction that was refused and is now picked among the noun's regions). The frames are drawn
+b804d72), at f8ce289 (5 grasps moved with the checked pick's least-blocked fallback), at 4bfe335 (one mask, an
+instruction that was refused and is now picked among the noun's regions) and at 92f04e8 (the masks the same; 73 of
+the 100 grasps moved, 40 by more than 2 px, 23 to another angle, each candidate centred on the object's top). The frames are drawn
 again here by the same seeded code, and their digests are checked first, so a frame rendered differently is told
 apart from an inference that answers differently. The torch backend must give exactly the recorded outputs; the
 ONNX Runtime backend, whose fused kernels round differently, must agree within the tolerance stated below, and the
