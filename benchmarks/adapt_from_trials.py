@@ -13,7 +13,7 @@ shifted benchmark 30-38). Steps, each skipped when its output exists (rerun to r
   4. A table with Wilson intervals (scipy) and a plot of success against N.
 
     python benchmarks/adapt_from_trials.py [--trials 200] [--levels 0 50 100 200] [--cases 300] [--out runs/adapt]
-        [--mix-sim DIR ...] [--rga-steps 300] [--mgn-steps 600 | --mgn-passes P] [--mgn-lr 2.5e-4]
+        [--mix-sim DIR ...] [--rga-steps 300] [--mgn-steps 600 | --mgn-passes P] [--mgn-lr 2.5e-4] [--seed 0]
 
 A run's defaults are the first recipe's; the newest figures in docs/results.md are `--mgn-passes 4 --mix-sim
 runs/data/train-rand-21-600 runs/data/train-grasps-v2 --out runs/adapt-g` (4bfe335; adapt-e: the same at 806dc83;
@@ -44,7 +44,7 @@ def run(cmd: list[str], log: Path) -> None:
     """Run one ogrg command, its output in ``log``; stop the script if it fails."""
     print("+", " ".join(str(c) for c in cmd), flush=True)
     with open(log, "w") as out:
-        done = subprocess.run([str(c) for c in cmd], stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
+        done = subprocess.run([str(c) for c in cmd], check=False, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
     if done.returncode:
         sys.exit(f"failed ({done.returncode}): see {log}")
 
@@ -92,15 +92,24 @@ def record_trials(data_dir: Path, trials: int) -> None:
 
 
 def label_all(data_dir: Path) -> list[dict]:
-    """Label every unlabelled trial from its recording's ground truth; the ledger's rows, oldest first."""
+    """Label every trial from its recording's ground truth, a wrong grounding with the right object's mask; the
+    ledger's rows, oldest first.
+
+    A simulated trial labels itself from the simulator's verdict when it ends, but without that mask: a wrongly
+    grounded trial left so would teach the grounder nothing (before 2026-12-25, 35-39 of 40 were)."""
     from ogrg_robot import paths
+    from ogrg_robot.errors import OgrgError
     from trials.label import label_from_truth
     from trials.ledger import Ledger
 
     ledger = Ledger(paths.ledger_path(data_dir))
     for row in ledger.rows():
-        if row.get("label_source") != "ground_truth":
-            label_from_truth(ledger, row["id"])
+        uncorrected = not row.get("grounding_correct") and not row.get("correction_path")
+        if row.get("label_source") != "ground_truth" or uncorrected:
+            try:
+                label_from_truth(ledger, row["id"])
+            except OgrgError as exc:  # e.g. the named object hidden from the camera: no mask to learn from
+                print(f"warning: {exc}", file=sys.stderr)
     return ledger.rows()
 
 
@@ -124,6 +133,8 @@ def main() -> None:
     parser.add_argument("--mgn-passes", type=float, default=None,
                         help="size the MGN's fine-tune by passes over the trials instead (steps = passes x N x 2 / 32)")
     parser.add_argument("--mgn-lr", type=float, default=2.5e-4)
+    parser.add_argument("--seed", type=int, default=0,
+                        help="the fine-tunes' seed (data order, random ops): another seed measures their spread")
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
@@ -158,14 +169,15 @@ def main() -> None:
                 run([*OGRG, "train", "--task", "rga", "--data", export, *mix, "--mix-ratio", "0.5",
                      "--init", WEIGHTS / "ogrg-tiny-rga.safetensors", "--freeze-text", "--image-size", "160",
                      "--steps", args.rga_steps, "--batch-size", "8", "--lr", "1e-4", "--threads", "2",
-                     "--out", level / "run-rga"], level / "train-rga.log")
+                     "--seed", args.seed, "--out", level / "run-rga"], level / "train-rga.log")
                 run([*OGRG, "model", "export", level / "run-rga", rga, "--mask-threshold", "0.4"],
                     level / "export-rga.log")
             if not mgn.exists():
                 steps = args.mgn_steps if args.mgn_passes is None else max(10, round(args.mgn_passes * n * 2 / 32))
                 run([*OGRG, "train", "--task", "mgn", "--data", export, *mix, "--mix-ratio", "0.5",
                      "--init", WEIGHTS / "mgn-tiny.safetensors", "--steps", steps, "--batch-size", "32",
-                     "--lr", args.mgn_lr, "--threads", "2", "--out", level / "run-mgn", "--export", mgn],
+                     "--lr", args.mgn_lr, "--threads", "2", "--seed", args.seed, "--out", level / "run-mgn",
+                     "--export", mgn],
                     level / "train-mgn.log")
         for setting, rig in (("tilted-55", RIG), ("clean", "sim")):
             report = level / f"eval-{setting}.json"

@@ -172,6 +172,32 @@ def test_export_ogrg_skips_unlabelled_and_corrupt_and_trains(trials_dir, tmp_pat
     assert grasp is not None and recorded.mask[int(round(grasp.v)), int(round(grasp.u))]
 
 
+def test_a_wrong_grounding_left_as_the_simulated_trial_labelled_it_is_named_until_corrected(trials_dir, tmp_path):
+    """A simulated trial labels itself from the simulator's verdict, without the right object's mask: the export
+    says which trials teach the grounder nothing, and `label --from-truth` gives them their correction."""
+    import shutil
+
+    from typer.testing import CliRunner
+
+    from trials.cli import app
+
+    root, (right, wrong, _), _ = trials_dir
+    shutil.copy(root / "ledger.sqlite", tmp_path / "ledger.sqlite")
+    ledger = Ledger(tmp_path / "ledger.sqlite")
+    lab.label_from_truth(ledger, right)
+    ledger.update(wrong, grounding_correct=False, grasp_success=False, label_source="ground_truth",
+                  correction_path=None, correction_note=None)  # as the loop leaves it
+    assert export_trials(ledger.rows(), tmp_path / "a").uncorrected == [wrong]
+    run = CliRunner().invoke(app, ["export", str(tmp_path / "b"), "--data-dir", str(tmp_path)])
+    assert run.exit_code == 0, run.output
+    assert wrong in run.output and "teach the grounder nothing" in run.output and right not in run.output
+    lab.label_from_truth(ledger, wrong)
+    result = export_trials(ledger.rows(), tmp_path / "c")
+    assert result.uncorrected == []
+    entries = json.loads((tmp_path / "c" / "export.json").read_text())["trials"]
+    assert [e["corrected"] for e in entries] == [False, True]
+
+
 def test_lerobot_export_reads_back_against_the_v3_schema(trials_dir, tmp_path):
     import pyarrow.parquet as pq
 

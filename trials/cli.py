@@ -167,6 +167,11 @@ def export(
         result = export_trials(ledger.rows(), out, fmt=fmt, rig=rig, since=since)
     for trial, why in result.skipped:
         typer.secho(f"warning: trial {trial} skipped: {why}", err=True, fg="yellow")
+    if result.uncorrected:
+        shown = ", ".join(result.uncorrected[:5]) + (" ..." if len(result.uncorrected) > 5 else "")
+        typer.secho(f"warning: {len(result.uncorrected)} trial(s) grounded the wrong object and carry no correction, "
+                    "so they teach the grounder nothing: name the right one with `ogrg trials label ID --object N` "
+                    f"(in simulation --from-truth): {shown}", err=True, fg="yellow")
     typer.echo(f"{result.written} trials exported to {out} ({fmt}) in {result.seconds:.1f} s"
                + (f"; {len(result.skipped)} skipped" if result.skipped else ""))
 

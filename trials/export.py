@@ -95,6 +95,8 @@ class ExportResult:
     out: Path
     skipped: list[tuple[str, str]] = field(default_factory=list)  # (trial id, why)
     seconds: float = 0.0
+    # Grounded on the wrong object and never corrected: exported for their frame, they teach the grounder nothing.
+    uncorrected: list[str] = field(default_factory=list)
 
 
 def labelled(row: dict) -> bool:
@@ -210,6 +212,8 @@ def export_trials(rows: list[dict], out: Path, fmt: str = "ogrg", rig: str | Non
     _prepare_out(out, fmt)
     result = ExportResult(written=0, out=out)
     samples = load_samples(chosen, result.skipped)
+    result.uncorrected = [s.row["id"] for s in samples if s.row.get("grounding_correct") is False
+                          and s.correction is None]
     entries: list[dict] = []
     if fmt == "ogrg":
         from ogrg_robot.sim.collect import scene_path
