@@ -5,7 +5,8 @@ shifted benchmark 30-38). Steps, each skipped when its output exists (rerun to r
   1. TRIALS recorded trials there with the shipped models (paper-protocol scenes and instructions of seed 9100,
      never the test seed 4242), in a data folder of their own: a ledger and a recording per trial, as `ogrg trial`
      writes them;
-  2. each labelled from the ground truth in its recording (`ogrg trials label ID --from-truth`);
+  2. each labelled from the ground truth in its recording (`ogrg trials label ID --from-truth`), a wrong grounding
+     with the right object's mask;
   3. for each N in LEVELS: the first N labelled trials exported (`ogrg trials export`), the RGA and the MGN
      fine-tuned on them from the shipped weights with simulated scenes mixed in (`ogrg train --init ...
      --mix-sim ... --mix-ratio 0.5`), then `ogrg eval` on CASES fresh cases (seed 4242) of the tilted rig and of
@@ -16,8 +17,8 @@ shifted benchmark 30-38). Steps, each skipped when its output exists (rerun to r
         [--mix-sim DIR ...] [--rga-steps 300] [--mgn-steps 600 | --mgn-passes P] [--mgn-lr 2.5e-4] [--seed 0]
 
 A run's defaults are the first recipe's; the newest figures in docs/results.md are `--mgn-passes 4 --mix-sim
-runs/data/train-rand-21-600 runs/data/train-grasps-v2 --out runs/adapt-g` (4bfe335; adapt-e: the same at 806dc83;
-older ones: the same with train-rand-21).
+runs/data/train-rand-21-600 runs/data/train-grasps-v2 --out runs/adapt-j` (0540fe5; adapt-g: the same at 4bfe335,
+adapt-e at 806dc83, older ones with train-rand-21, all before step 2 corrected every wrong grounding).
 Another recipe wants its own --out (the trials can be shared: copy OUT/trials and OUT/n0).
 
 About 30 minutes on two idle cores (trials ~4 min, each level's fine-tune ~3 min and its two evaluations ~4 min).

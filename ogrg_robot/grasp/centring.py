@@ -3,7 +3,7 @@
 A camera beside the table sees an object's near side and its top; its far side is hidden. The
 mask then covers the near part, a grasp picked on it lies towards the camera, and the far finger
 comes down on the object's own hidden far half (on a 55-degree rig, 1-2 cm off a ball's centre; the
-Panda's open fingers leave 2 mm a side around a 7 cm ball). The top of a ball, a can, a box or a
+Panda's open fingers leave 1-2 mm a side around a 7 cm ball). The top of a ball, a can, a box or a
 cup's rim is seen from any camera over the table, and its middle is the object's middle: so the
 grasp is moved along its closing direction to the middle of the object's highest points under the
 fingers' path. Straight down, the grasp is already there and barely moves.
@@ -22,8 +22,8 @@ from ogrg_robot.perception import PixelGrasp
 PATH_HALF_WIDTH_M = 0.01  # the object's points this close to the fingers' closing line are under their path
 # The top: points within this of the path's highest (its TOP_PERCENTILE-th height: one noisy pixel is not it).
 # A thin band, so that a ball's top stays whole in view: a 55-degree camera sees a 7 cm ball's top 1.8 cm past its
-# centre, and a 3 mm band reaches 1.4 cm from it (a 1 cm band, 2.4 cm, was cut on the far side and left the grasp
-# 1 cm short; validation cases, docs/experiments.md).
+# centre, and a 3 mm band reaches 1.4 cm from it (a 1 cm band, 2.4 cm, is cut on the far side and left the grasps
+# 1 cm short; docs/experiments.md).
 TOP_BAND_M = 0.003
 TOP_PERCENTILE = 98
 MAX_SHIFT_M = 0.03  # never further than this: a mask reaching onto a taller neighbour must not drag the grasp off
