@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 from test_checked_pick_turns import _image_angle
 from test_grasp_depth import pick_at
 
@@ -93,27 +94,29 @@ def test_on_a_55_degree_rig_a_grasp_towards_the_camera_lands_on_the_ball_and_cen
         rig.close()
 
 
-def test_seen_from_straight_above_a_grasp_on_the_balls_middle_stays_there():
+@pytest.fixture(scope="module")
+def seen_from_above():
+    """A lone ball seen by the look-down training camera, and a grasp on the mask pixel over its centre."""
     rig = open_sim_rig(sim_config())
     try:
         frame, mask, _, centre = _seen_ball(rig)
-        seen = _grasp_at(frame, mask, centre[:2], np.array([1.0, 0.0, 0.0]))
-        points = ObjectPoints(frame, mask)
-        centred = centre_on_top(seen, frame, points.points, points.pixels)
-        assert abs(_offsets(seen, frame, centre)[0]) < 0.003
-        assert abs(_offsets(centred, frame, centre)[0]) < 0.003
-        assert np.hypot(centred.u - seen.u, centred.v - seen.v) <= 2.0
     finally:
         rig.close()
+    return frame, mask, centre, _grasp_at(frame, mask, centre[:2], np.array([1.0, 0.0, 0.0]))
 
 
-def test_a_grasp_with_too_few_points_under_its_path_is_left_as_it_is():
-    rig = open_sim_rig(sim_config())
-    try:
-        frame, mask, _, centre = _seen_ball(rig)
-        seen = _grasp_at(frame, mask, centre[:2], np.array([1.0, 0.0, 0.0]))
-        assert centre_on_top(seen, frame, np.zeros((0, 3)), np.zeros((0, 2), dtype=int)) is seen
-        far_away = ObjectPoints(frame, mask).points + np.array([0.0, 0.3, 0.0])  # nothing under the fingers' path
-        assert centre_on_top(seen, frame, far_away, ObjectPoints(frame, mask).pixels) is seen
-    finally:
-        rig.close()
+def test_seen_from_straight_above_a_grasp_on_the_balls_middle_stays_there(seen_from_above):
+    frame, mask, centre, seen = seen_from_above
+    points = ObjectPoints(frame, mask)
+    centred = centre_on_top(seen, frame, points.points, points.pixels)
+    assert abs(_offsets(seen, frame, centre)[0]) < 0.003
+    assert abs(_offsets(centred, frame, centre)[0]) < 0.003
+    assert np.hypot(centred.u - seen.u, centred.v - seen.v) <= 2.0
+
+
+def test_a_grasp_with_too_few_points_under_its_path_is_left_as_it_is(seen_from_above):
+    frame, mask, _, seen = seen_from_above
+    assert centre_on_top(seen, frame, np.zeros((0, 3)), np.zeros((0, 2), dtype=int)) is seen
+    points = ObjectPoints(frame, mask)
+    far_away = points.points + np.array([0.0, 0.3, 0.0])  # nothing under the fingers' path
+    assert centre_on_top(seen, frame, far_away, points.pixels) is seen
