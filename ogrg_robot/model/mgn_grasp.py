@@ -123,15 +123,16 @@ class MGNGraspPredictor:
             grasps.append(PixelGrasp(u=float(u), v=float(v), angle=float(k) * self.config.mgn.angle_step,
                                      width=self.config.mgn.opening_width, depth=z, quality=float(a[k, v, u]),
                                      maps={"affordance": a}))
-        if self.pick == "checked":
-            from ogrg_robot.grasp.centring import centre_on_top
-            from ogrg_robot.grasp.geometric import ObjectPoints
-
-            seen = ObjectPoints(frame, mask)
-            grasps = [centre_on_top(g, frame, seen.points, seen.pixels, self.table_z) for g in grasps]
-        if len(grasps) <= 1:
+        if len(grasps) == 0 or self.pick == "argmax":
             return grasps[0] if grasps else None
-        return first_free(grasps, frame, mask, self.table_z)
+        from ogrg_robot.grasp.centring import centre_on_top
+        from ogrg_robot.grasp.geometric import ObjectPoints
+
+        seen = ObjectPoints(frame, mask)  # once, for the centring and the check
+        grasps = [centre_on_top(g, frame, seen.points, seen.pixels, self.table_z) for g in grasps]
+        if len(grasps) == 1:
+            return grasps[0]
+        return first_free(grasps, frame, mask, self.table_z, object_points=seen.points)
 
 
 def mask_interior(mask: np.ndarray, depth: np.ndarray, fx: float) -> np.ndarray:
@@ -170,17 +171,19 @@ def ranked_grasps(a: np.ndarray, region: np.ndarray, count: int,
 
 
 def first_free(grasps: list[PixelGrasp], frame: RGBDFrame, mask: np.ndarray, table_z: float = 0.0,
-               nudges_deg: tuple[float, ...] = ANGLE_NUDGES_DEG) -> PixelGrasp:
+               nudges_deg: tuple[float, ...] = ANGLE_NUDGES_DEG, object_points: np.ndarray | None = None) -> PixelGrasp:
     """The first grasp whose open hand meets nothing going down (the geometric check, with its clearance), each
     blocked one tried turned by ``nudges_deg`` before the next; else the least blocked of all tried.
 
     Least blocked: the fewest points met by the hand itself (no clearance: where it would collide), then the
     fewest within the clearance. In clutter, and in the noisier views of a tilted camera, every candidate is often
-    blocked within the clearance; counting those points alone took grazes for collisions (docs/experiments.md)."""
+    blocked within the clearance; counting those points alone took grazes for collisions (docs/experiments.md).
+    ``object_points``: the mask's base-frame points (``geometric.ObjectPoints``), when the caller has them."""
     from ogrg_robot.grasp.geometric import CLEARANCE, PANDA_HAND, ObjectPoints, hand_collision_counts, neighbour_cloud
 
     cloud = neighbour_cloud(frame, mask, PANDA_HAND, table_z)
-    object_points = ObjectPoints(frame, mask).points
+    if object_points is None:
+        object_points = ObjectPoints(frame, mask).points
     tried, met = [], []  # met: (points met without the clearance, within it)
     for g in grasps:
         for turn in (0.0, *nudges_deg):
