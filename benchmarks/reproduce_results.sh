@@ -229,6 +229,15 @@ $PY benchmarks/adapt_from_trials.py --mgn-passes 4 --mix-sim runs/data/train-ran
 # the same at 4bfe335 (the grounder's fallback for a positioned instruction the network lights nothing for)
 $PY benchmarks/adapt_from_trials.py --mgn-passes 4 --mix-sim runs/data/train-rand-21-600 runs/data/train-grasps-v2 \
   --out runs/adapt-g
+# the same at 0540fe5: every wrong grounding corrected, the checked pick centred on the object's top (92f04e8);
+# the newest table of docs/results.md, then its N = 200 fine-tunes again with seed 1 (the trials and export shared)
+$PY benchmarks/adapt_from_trials.py --mgn-passes 4 --mix-sim runs/data/train-rand-21-600 runs/data/train-grasps-v2 \
+  --out runs/adapt-j
+if [ ! -d runs/adapt-j-s1/trials ]; then
+  mkdir -p runs/adapt-j-s1/n200 && cp -r runs/adapt-j/trials runs/adapt-j-s1/ && cp -r runs/adapt-j/n200/export runs/adapt-j-s1/n200/
+fi
+$PY benchmarks/adapt_from_trials.py --levels 200 --seed 1 --mgn-passes 4 --mix-sim runs/data/train-rand-21-600 \
+  runs/data/train-grasps-v2 --out runs/adapt-j-s1
 # speed (the speed table of docs/results.md; this machine's speed varies between runs, so run them alternately to compare)
 $PY benchmarks/bench_model.py --frames 60
 $PY benchmarks/bench_model.py --frames 60 --views none
